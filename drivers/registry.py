@@ -1,0 +1,37 @@
+"""Backend registry: the only way the application reaches a backend implementation.
+
+Each entry maps a backend name to ``"module:function"``; the function takes a
+:class:`drivers.interfaces.BackendSpec` and returns an opened
+:class:`drivers.interfaces.Backend`. Modules are imported lazily, so a missing
+vendor library only matters when that backend is asked for.
+"""
+from __future__ import annotations
+
+import importlib
+
+from drivers.interfaces import Backend, BackendSpec
+
+BACKENDS: dict[str, str] = {
+    "sim": "sim_backend.backend:create",
+    "bmcm": "drivers.bmcm.backend:create",
+    "nidaqmx": "drivers.ni.backend:create",
+}
+
+
+class UnknownBackendError(ValueError):
+    pass
+
+
+def backend_factory(name: str):
+    try:
+        target = BACKENDS[name]
+    except KeyError:
+        raise UnknownBackendError(f"unknown backend {name!r}; choose one of {sorted(BACKENDS)}") from None
+    module_name, func = target.split(":")
+    module = importlib.import_module(module_name)
+    return getattr(module, func)
+
+
+def open_backend(spec: BackendSpec) -> Backend:
+    """Open the backend named by ``spec.name``."""
+    return backend_factory(spec.name)(spec)

@@ -1,0 +1,352 @@
+"""Configuration: ``rig.toml`` + ``session.toml`` -> one validated, frozen :class:`Config`.
+
+Every table of the TOML files maps onto a frozen dataclass below; keys state their
+units. Validation is strict: an unknown key, a wrong type, a missing file, a TOML
+syntax error or a value out of range raises :class:`ConfigError` with one line
+naming the file, the key and the problem (the CLI turns it into exit status 2).
+The defaults ship inside the package (``rig/defaults/``), so ``rig run`` works from
+any directory.
+"""
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration problem; the message is the one line shown to the user."""
+
+
+@dataclass(frozen=True)
+class RigSection:
+    name: str = "scale model 1:24.5"
+    backend: str = "sim"
+    scale_factor: float = 24.5
+
+
+@dataclass(frozen=True)
+class ModelSection:
+    """Scale-model options (see ``analysis.scale_model.ScaleModelOptions``)."""
+
+    traction_rod: bool = True
+    k_t_n_per_m: float | None = None
+    n_bending_modes: int = 3
+    third_mode_hz: float | None = None
+    extra_mode_damping: float = 0.012
+    suspension_damping: bool = True
+    primary_source: str = "table2"
+
+
+@dataclass(frozen=True)
+class ShakerSection:
+    force_constant_n_per_a: float = 13.0
+    max_force_n: float = 200.0
+    max_stroke_m: float = 0.005
+
+
+@dataclass(frozen=True)
+class AmplifierSection:
+    kind: str = "manual"
+    gain_a_per_v: float = 0.1
+    max_current_a: float = 15.0
+    max_output_voltage_v: float = 20.0
+    load_resistance_ohm: float = 0.5
+    confirm_gain: bool = False
+
+
+@dataclass(frozen=True)
+class DaqSection:
+    ao_range_v: float = 10.24
+    ao_channels: tuple[str, ...] = ("shaker_front", "shaker_rear")
+    ao_hardware_ids: tuple[int, ...] = (1, 2)
+
+
+@dataclass(frozen=True)
+class ChannelSection:
+    name: str
+    location: str
+    unit: str = "m/s^2"
+    sensitivity_v_per_unit: float = 1.0
+    range_v: float = 10.24
+    hardware_channel: int | str | None = None
+    coupling: str = "DC"
+    excitation: str = "none"
+    serial_number: str = ""
+    abort_peak_units: float | None = None
+    abort_rms_units: float | None = None
+
+
+@dataclass(frozen=True)
+class SessionSection:
+    name: str = "session"
+    duration_s: float = 60.0
+    sample_rate_hz: float = 2000.0
+    block_size: int = 200
+    seed: int = 1
+    ramp_s: float = 2.0
+    ramp_down_max_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class ExcitationSection:
+    track_class: int = 6
+    speed_kmh: float = 300.0
+    fra_k: float = 0.25
+    min_wavelength_m: float = 1.524
+    max_wavelength_m: float = 304.8
+    drive_law: str = "force"
+    highpass_hz: float = 0.0
+
+
+@dataclass(frozen=True)
+class Config:
+    """The complete resolved configuration of one session (SI units, frozen)."""
+
+    rig: RigSection
+    model: ModelSection
+    shakers: ShakerSection
+    amplifier: AmplifierSection
+    daq: DaqSection
+    channels: tuple[ChannelSection, ...]
+    session: SessionSection
+    excitation: ExcitationSection
+    backend_options: dict = field(default_factory=dict)
+    rig_file: str = ""
+    session_file: str = ""
+
+    @property
+    def response_channels(self) -> tuple[ChannelSection, ...]:
+        return tuple(c for c in self.channels if not c.location.startswith("loopback:"))
+
+    @property
+    def loopback_channels(self) -> tuple[ChannelSection, ...]:
+        return tuple(c for c in self.channels if c.location.startswith("loopback:"))
+
+    @property
+    def n_samples(self) -> int:
+        return int(round(self.session.duration_s * self.session.sample_rate_hz))
+
+    def replace(self, **sections) -> "Config":
+        return dataclasses.replace(self, **sections)
+
+
+RIG_TABLES = {"rig": RigSection, "model": ModelSection, "shakers": ShakerSection,
+              "amplifier": AmplifierSection, "daq": DaqSection}
+SESSION_TABLES = {"session": SessionSection, "excitation": ExcitationSection}
+
+
+def _type_ok(value: Any, annotation: Any) -> tuple[bool, Any]:
+    """Check ``value`` against a field annotation; returns (ok, converted value)."""
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            if arg is type(None):
+                continue
+            ok, conv = _type_ok(value, arg)
+            if ok:
+                return True, conv
+        return False, value
+    if origin is tuple:
+        (item_type, *_rest) = typing.get_args(annotation)
+        if not isinstance(value, list):
+            return False, value
+        out = []
+        for item in value:
+            ok, conv = _type_ok(item, item_type)
+            if not ok:
+                return False, value
+            out.append(conv)
+        return True, tuple(out)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False, value
+        return True, float(value)
+    if annotation is int:
+        return (isinstance(value, int) and not isinstance(value, bool)), value
+    if annotation is bool:
+        return isinstance(value, bool), value
+    if annotation is str:
+        return isinstance(value, str), value
+    if annotation is dict:
+        return isinstance(value, dict), value
+    return True, value
+
+
+def _type_name(annotation: Any) -> str:
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(annotation) if a is not type(None))
+    if origin is tuple:
+        return f"array of {_type_name(typing.get_args(annotation)[0])}"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def build_section(cls, data: Any, file: str, where: str):
+    """Validate a TOML table into dataclass ``cls``; ``where`` names it in messages."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{file}: [{where}] must be a table, not {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in known:
+            raise ConfigError(f"{file}: [{where}] unknown key {key!r} (known: {', '.join(known)})")
+    values = {}
+    for name, f in known.items():
+        if name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{file}: [{where}] missing required key {name!r}")
+            continue
+        ok, conv = _type_ok(data[name], hints[name])
+        if not ok:
+            raise ConfigError(f"{file}: [{where}] {name} = {data[name]!r}: expected {_type_name(hints[name])}")
+        values[name] = conv
+    return cls(**values)
+
+
+def read_toml(path: str | Path) -> dict:
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(f"{p}: permission denied") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text ({exc.reason})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: TOML syntax error: {exc}") from None
+
+
+def default_path(name: str) -> Path:
+    """Path of a config shipped in the package (``rig/defaults/NAME``)."""
+    return Path(str(resources.files("rig") / "defaults" / name))
+
+
+def _positive(file: str, where: str, key: str, value: float) -> None:
+    if not value > 0:
+        raise ConfigError(f"{file}: [{where}] {key} = {value!r}: must be > 0")
+
+
+def _validate(cfg: Config) -> None:
+    rf, sf = cfg.rig_file, cfg.session_file
+    s, e = cfg.session, cfg.excitation
+    for key in ("duration_s", "sample_rate_hz"):
+        _positive(sf, "session", key, getattr(s, key))
+    if s.block_size < 1:
+        raise ConfigError(f"{sf}: [session] block_size = {s.block_size}: must be >= 1")
+    if s.ramp_s < 0 or 2 * s.ramp_s > s.duration_s:
+        raise ConfigError(f"{sf}: [session] ramp_s = {s.ramp_s}: must be >= 0 and at most half of duration_s")
+    if s.ramp_down_max_s <= 0:
+        raise ConfigError(f"{sf}: [session] ramp_down_max_s = {s.ramp_down_max_s}: must be > 0")
+    if s.seed < 0:
+        raise ConfigError(f"{sf}: [session] seed = {s.seed}: must be >= 0")
+    if e.track_class not in range(1, 7):
+        raise ConfigError(f"{sf}: [excitation] track_class = {e.track_class}: FRA classes are 1 to 6")
+    _positive(sf, "excitation", "speed_kmh", e.speed_kmh)
+    _positive(sf, "excitation", "fra_k", e.fra_k)
+    if not 0 < e.min_wavelength_m < e.max_wavelength_m:
+        raise ConfigError(f"{sf}: [excitation] min_wavelength_m/max_wavelength_m: need 0 < min < max")
+    if e.drive_law not in ("force", "displacement"):
+        raise ConfigError(f"{sf}: [excitation] drive_law = {e.drive_law!r}: must be 'force' or 'displacement'")
+    if e.highpass_hz < 0:
+        raise ConfigError(f"{sf}: [excitation] highpass_hz = {e.highpass_hz}: must be >= 0 (0 = off)")
+    _positive(rf, "rig", "scale_factor", cfg.rig.scale_factor)
+    _positive(rf, "shakers", "force_constant_n_per_a", cfg.shakers.force_constant_n_per_a)
+    _positive(rf, "amplifier", "gain_a_per_v", cfg.amplifier.gain_a_per_v)
+    if cfg.model.primary_source not in ("table2", "table_a1"):
+        raise ConfigError(f"{rf}: [model] primary_source = {cfg.model.primary_source!r}: must be 'table2' or 'table_a1'")
+    if len(cfg.daq.ao_channels) != 2 or len(cfg.daq.ao_hardware_ids) != 2:
+        raise ConfigError(f"{rf}: [daq] ao_channels / ao_hardware_ids: the rig has exactly two shakers")
+    names = [c.name for c in cfg.channels]
+    if not names:
+        raise ConfigError(f"{rf}: [[channels]] at least one input channel is required")
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise ConfigError(f"{rf}: [[channels]] duplicate channel name {sorted(dup)[0]!r}")
+    for i, c in enumerate(cfg.channels):
+        where = f"channels[{i}] ({c.name})"
+        _positive(rf, where, "sensitivity_v_per_unit", c.sensitivity_v_per_unit)
+        _positive(rf, where, "range_v", c.range_v)
+        if c.location.startswith("loopback:") and c.location.split(":", 1)[1] not in cfg.daq.ao_channels:
+            raise ConfigError(f"{rf}: [{where}] location = {c.location!r}: no such output in [daq] ao_channels")
+    loops = {c.location for c in cfg.loopback_channels}
+    if len(loops) != len(cfg.loopback_channels):
+        raise ConfigError(f"{rf}: [[channels]] two channels record the same loopback")
+
+
+def load_config(rig_path: str | Path | None = None, session_path: str | Path | None = None,
+                overrides: dict | None = None) -> Config:
+    """Load, merge and validate the two files; ``overrides``: {"section.key": value}."""
+    rig_path = Path(rig_path) if rig_path else default_path("sim-rig.toml")
+    session_path = Path(session_path) if session_path else default_path("session.toml")
+    rig_data = read_toml(rig_path)
+    session_data = read_toml(session_path)
+    rf, sf = str(rig_path), str(session_path)
+    for key, value in (overrides or {}).items():
+        table, name = key.split(".")
+        target = session_data if table in SESSION_TABLES else rig_data
+        target.setdefault(table, {})[name] = value
+    allowed_rig = set(RIG_TABLES) | {"channels", "backend"}
+    for key in rig_data:
+        if key not in allowed_rig:
+            raise ConfigError(f"{rf}: unknown table [{key}] (known: {', '.join(sorted(allowed_rig))})")
+    for key in session_data:
+        if key not in SESSION_TABLES:
+            raise ConfigError(f"{sf}: unknown table [{key}] (known: {', '.join(SESSION_TABLES)})")
+    sections = {name: build_section(cls, rig_data.get(name, {}), rf, name) for name, cls in RIG_TABLES.items()}
+    sections.update({name: build_section(cls, session_data.get(name, {}), sf, name)
+                     for name, cls in SESSION_TABLES.items()})
+    raw_channels = rig_data.get("channels", [])
+    if not isinstance(raw_channels, list):
+        raise ConfigError(f"{rf}: channels must be an array of tables ([[channels]])")
+    channels = tuple(build_section(ChannelSection, c, rf, f"channels[{i}]") for i, c in enumerate(raw_channels))
+    backend_options = rig_data.get("backend", {})
+    if not isinstance(backend_options, dict):
+        raise ConfigError(f"{rf}: [backend] must be a table")
+    cfg = Config(channels=channels, backend_options=backend_options, rig_file=rf, session_file=sf, **sections)
+    _validate(cfg)
+    return cfg
+
+
+def to_toml(cfg: Config) -> str:
+    """The complete resolved configuration as TOML text (stored in every session file)."""
+    lines: list[str] = [f"# resolved from {cfg.rig_file} and {cfg.session_file}"]
+
+    def value(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + "}"
+        raise TypeError(type(v))
+
+    def table(header: str, obj: Any) -> None:
+        lines.append(f"\n{header}")
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if v is not None:
+                lines.append(f"{f.name} = {value(v)}")
+
+    for name in (*RIG_TABLES, *SESSION_TABLES):
+        table(f"[{name}]", getattr(cfg, name))
+    for c in cfg.channels:
+        table("[[channels]]", c)
+    for name, opts in cfg.backend_options.items():
+        if isinstance(opts, dict):
+            lines.append(f"\n[backend.{name}]")
+            lines.extend(f"{k} = {value(v)}" for k, v in opts.items())
+    return "\n".join(lines) + "\n"
