@@ -1,0 +1,3 @@
+"""The rig application: configuration, session runner, recorder, safety, live view, CLI."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,86 @@
+"""The ``rig`` command line. Each sub-command lives in its own module ``rig/cmd_<name>.py``
+exposing ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``; modules
+listed in :data:`COMMAND_MODULES` that do not exist yet are skipped. Sub-command modules
+import their heavy dependencies inside ``run`` so that ``rig --help`` stays fast.
+
+Exit status: 0 done; 1 session aborted (fault, limit, interrupt); 2 bad input, with one
+line on stderr naming the key or file and the reason.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMAND_MODULES = [
+    "rig.cmd_run",
+    "rig.cmd_analyze",
+    "rig.cmd_model",
+    "rig.cmd_reproduce",
+    "rig.cmd_excitation",
+    "rig.cmd_view",
+    "rig.cmd_devices",
+    "rig.cmd_check",
+]
+
+EXIT_OK, EXIT_ABORTED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    """Bad input detected by a command; message is the one line shown."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse's own status too)
+        sys.stderr.write(f"rig: error: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _commands():
+    found = []
+    for name in COMMAND_MODULES:
+        try:
+            found.append(importlib.import_module(name))
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+    return found
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from rig import __version__
+
+    parser = _Parser(prog="rig", description="Scale-model rail vehicle test rig: sessions, models, analysis.")
+    parser.add_argument("--version", action="version", version=f"rig {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for module in _commands():
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rig.config import ConfigError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args._run(args) or 0)
+    except (ConfigError, UsageError) as exc:
+        sys.stderr.write(f"rig {args.command}: {exc}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write(f"rig {args.command}: interrupted\n")
+        return EXIT_ABORTED
+
+
+def entry() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()
