@@ -1,0 +1,110 @@
+"""Spectral estimates of recorded signals: Welch PSD, cross-spectral matrix, H1 FRF, coherence.
+
+All one-sided, density scaling (unit^2/Hz), thin wrappers over ``scipy.signal`` so that the
+parameters are explicit and recorded (:class:`WelchParams`).
+Cross-spectra follow ``S[i, j] = E[X_i conj(X_j)]`` (= ``scipy.signal.csd(x_j, x_i)``).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.signal
+
+
+@dataclass(frozen=True)
+class WelchParams:
+    """Welch parameters: segment length, overlap (samples), window and detrend."""
+
+    nperseg: int = 8192
+    noverlap: int | None = None
+    window: str = "hann"
+    detrend: str = "constant"
+
+    def resolved(self, n_samples: int) -> "WelchParams":
+        nper = int(min(self.nperseg, n_samples))
+        return WelchParams(nper, self.noverlap if self.noverlap is not None else nper // 2, self.window, self.detrend)
+
+    def kwargs(self) -> dict:
+        return {"nperseg": self.nperseg, "noverlap": self.noverlap, "window": self.window, "detrend": self.detrend}
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def psd(x: np.ndarray, fs: float, params: WelchParams = WelchParams()) -> tuple[np.ndarray, np.ndarray]:
+    """Welch PSD along axis 0. ``x``: (n,) or (n, n_ch). Returns f (n_f,), P (n_f,) or (n_f, n_ch)."""
+    p = params.resolved(len(x))
+    f, pxx = scipy.signal.welch(np.asarray(x, dtype=float), fs=fs, axis=0, **p.kwargs())
+    return f, pxx
+
+
+def csd_matrix(x: np.ndarray, fs: float, params: WelchParams = WelchParams()) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-spectral matrix of the columns of ``x`` (n, m): returns f and S (n_f, m, m),
+    ``S[:, i, j] = E[X_i conj(X_j)]``."""
+    x = np.asarray(x, dtype=float)
+    p = params.resolved(len(x))
+    m = x.shape[1]
+    f = None
+    S = None
+    for i in range(m):
+        for j in range(i, m):
+            f, sij = scipy.signal.csd(x[:, j], x[:, i], fs=fs, **p.kwargs())
+            if S is None:
+                S = np.zeros((f.size, m, m), dtype=complex)
+            S[:, i, j] = sij
+            S[:, j, i] = np.conj(sij)
+    return f, S
+
+
+def h1_frf(drive: np.ndarray, response: np.ndarray, fs: float,
+           params: WelchParams = WelchParams()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Single-input H1 estimate ``S_xy / S_xx`` and coherence from ``drive`` to ``response`` (n,).
+
+    Returns f, H (complex), coherence (0..1)."""
+    p = params.resolved(len(drive))
+    f, sxy = scipy.signal.csd(drive, response, fs=fs, **p.kwargs())
+    _, sxx = scipy.signal.welch(drive, fs=fs, **p.kwargs())
+    _, syy = scipy.signal.welch(response, fs=fs, **p.kwargs())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = sxy / sxx
+        coh = np.abs(sxy) ** 2 / (sxx * syy)
+    return f, H, np.nan_to_num(coh)
+
+
+def band_mask(f: np.ndarray, band_hz: tuple[float, float]) -> np.ndarray:
+    return (f >= band_hz[0]) & (f <= band_hz[1])
+
+
+def mean_abs_db_error(f: np.ndarray, measured: np.ndarray, predicted: np.ndarray,
+                      band_hz: tuple[float, float]) -> float:
+    """Mean of ``|10 log10(measured / predicted)|`` over the bins inside ``band_hz``."""
+    sel = band_mask(f, band_hz) & (measured > 0) & (predicted > 0)
+    if not sel.any():
+        raise ValueError(f"no frequency bins with positive PSD in {band_hz} Hz")
+    return float(np.mean(np.abs(10 * np.log10(measured[sel] / predicted[sel]))))
+
+
+def peak_frequencies(f: np.ndarray, p: np.ndarray, band_hz: tuple[float, float] = (1.0, 100.0),
+                     count: int = 3) -> list[float]:
+    """The ``count`` most prominent PSD peaks inside ``band_hz`` (Hz), by decreasing prominence."""
+    sel = band_mask(f, band_hz)
+    fs, ps = f[sel], p[sel]
+    if ps.size < 3 or not np.any(ps > 0):
+        return []
+    logp = np.log10(np.maximum(ps, np.max(ps) * 1e-15))
+    idx, props = scipy.signal.find_peaks(logp, prominence=0.0)
+    order = np.argsort(props["prominences"])[::-1][:count]
+    return [float(fs[i]) for i in idx[order]]
+
+
+def bogie_base_anti_peaks_hz(delay_s: float, f_max_hz: float, symmetric: bool = True) -> list[float]:
+    """Zeros of the bogie-base filter: ``(2k+1)/(2 tau)`` (symmetric modes) or ``k/tau`` (antisymmetric)."""
+    out = []
+    k = 0 if symmetric else 1
+    while True:
+        f0 = (2 * k + 1) / (2 * delay_s) if symmetric else k / delay_s
+        if f0 > f_max_hz:
+            return out
+        out.append(float(f0))
+        k += 1

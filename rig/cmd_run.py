@@ -1,0 +1,78 @@
+"""``rig run``: one excitation session on a backend, recorded to HDF5.
+
+With no arguments: the default session (FRA class 6, 300 km/h full-scale, 60 s, seed 1)
+on the simulated rig, as fast as the twin can run. After a completed session a quick-look
+PSD figure (measured vs predicted, carbody centre) is written next to the file.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+from pathlib import Path
+
+NAME = "run"
+HELP = "Run an excitation session (default: the simulated rig) and record it to HDF5."
+
+
+def add_arguments(p) -> None:
+    p.add_argument("session", nargs="?", help="session TOML (default: the packaged FRA class 6 / 300 km/h session)")
+    p.add_argument("--rig", help="rig TOML (default: the packaged simulated rig)")
+    p.add_argument("--backend", choices=["sim", "bmcm", "nidaqmx"], help="override [rig] backend")
+    p.add_argument("--duration", type=float, metavar="S", help="override [session] duration_s")
+    p.add_argument("--speed-kmh", type=float, metavar="V", help="full-scale speed (300 <-> 12.245 km/h on the model)")
+    p.add_argument("--track-class", type=int, choices=range(1, 7), metavar="1..6", help="FRA track class")
+    p.add_argument("--seed", type=int, metavar="N", help="excitation seed")
+    p.add_argument("--out", metavar="FILE.h5", help="session file (default: rig-output/session-<time>.h5)")
+    p.add_argument("--gui", action="store_true", help="open the live view (the simulated rig then runs in real time)")
+    p.add_argument("--realtime", action="store_true", help="pace the simulated rig at real time")
+    p.add_argument("--no-plot", action="store_true", help="skip the quick-look PSD figure after the session")
+
+
+def overrides_from_args(args) -> dict:
+    out = {}
+    for attr, key in (("backend", "rig.backend"), ("duration", "session.duration_s"),
+                      ("speed_kmh", "excitation.speed_kmh"), ("track_class", "excitation.track_class"),
+                      ("seed", "session.seed")):
+        value = getattr(args, attr, None)
+        if value is not None:
+            out[key] = value
+    return out
+
+
+def default_out() -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("rig-output") / f"session-{stamp}.h5"
+
+
+def run(args) -> int:
+    from rig.config import load_config
+    from rig.runner import prepare, run_prepared
+
+    cfg = load_config(args.rig, args.session, overrides_from_args(args))
+    out = Path(args.out) if args.out else default_out()
+    if out.suffix.lower() not in (".h5", ".hdf5"):
+        from rig.cli import UsageError
+
+        raise UsageError(f"--out {out}: the session file must end in .h5")
+    realtime = bool(args.realtime or args.gui)
+    prepared = prepare(cfg, out, realtime=realtime)
+    if args.gui:
+        from rig.gui_run import run_with_gui  # the live view (issue 8)
+
+        result = run_with_gui(prepared)
+    else:
+        result = run_prepared(prepared, progress=sys.stderr.isatty())
+    print(f"session file: {out}  ({result.status}, {result.n_samples} samples, {result.wall_s:.1f} s wall)")
+    if result.status != "completed":
+        print(f"aborted: {result.abort_reason}", file=sys.stderr)
+        return 1
+    if not args.no_plot:
+        from rig.analyze_session import analyze
+
+        summary = analyze(out, out.with_suffix("").as_posix() + "-analysis")
+        for name, cmp in summary["model_comparison"].items():
+            print(f"  {name}: measured vs predicted PSD, mean |error| {cmp['mean_abs_db_error']:.2f} dB "
+                  f"over {cmp['band_hz'][0]:g}-{cmp['band_hz'][1]:g} Hz")
+        for fig in summary.get("figures", []):
+            print(f"figure: {fig}")
+    return 0

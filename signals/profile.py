@@ -1,0 +1,118 @@
+"""Seeded, streaming synthesis of a stationary Gaussian track profile, with exact delays.
+
+The time line is covered by overlapping segments ``j = -1, 0, 1, ...`` of ``N`` samples
+starting at ``j*H`` (hop ``H = N/2``). Segment ``j`` is a periodic band-limited Gaussian
+signal ``s_j`` (white noise from ``default_rng([seed, j + 1])`` shaped in the frequency
+domain by ``sqrt(S(f) fs / 2)``) under the window ``w(x) = sin(pi (x + 1/2) / N)``
+(``-1/2 <= x <= N - 1/2``). Because ``w(x)^2 + w(x + H)^2 = 1`` and segments are
+independent, the sum is stationary with PSD ``S`` (up to the window's spectral
+smoothing, ``fs/N`` wide) and Gaussian by construction.
+
+The signal is defined for every real time ``t``: ``z(t) = sum_j w(t fs - jH) s_j(t fs - jH)``
+with ``s_j`` evaluated as its band-limited periodic interpolant. An output with delay
+``tau`` is ``z(t - tau)``, computed exactly (fractional sample delays by a Fourier phase
+shift), so the rear bogie sees exactly the front profile delayed by ``2 l_b / v``.
+
+Samples depend only on the seed, the PSD, the sample rate and the segment length,
+never on the block sizes asked for; memory is a few segments whatever the length.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+def default_segment_samples(sample_rate_hz: float, lowest_frequency_hz: float) -> int:
+    """Power of two >= 20 periods of the lowest frequency (and >= 2^14), at most 2^22."""
+    want = max(2**14, int(np.ceil(20.0 * sample_rate_hz / max(lowest_frequency_hz, 1e-6))))
+    return int(min(2**22, 2 ** int(np.ceil(np.log2(want)))))
+
+
+class ProfileStream:
+    """Stream ``z(t - delay_k)`` for each delay, sampled at ``sample_rate_hz``.
+
+    ``psd``: callable f (Hz, array) -> one-sided PSD (unit^2/Hz); ``delays_s``: one
+    delay per output column (>= 0). ``block(start, n)`` returns (n, n_delays).
+    """
+
+    def __init__(self, psd: Callable[[np.ndarray], np.ndarray], sample_rate_hz: float, seed: int,
+                 delays_s: Sequence[float] = (0.0,), segment_samples: int | None = None,
+                 lowest_frequency_hz: float = 0.25):
+        if seed < 0:
+            raise ValueError("seed must be >= 0")
+        if any(d < 0 for d in delays_s):
+            raise ValueError("delays must be >= 0")
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.seed = int(seed)
+        self.delays_s = tuple(float(d) for d in delays_s)
+        self.n = int(segment_samples or default_segment_samples(sample_rate_hz, lowest_frequency_hz))
+        if self.n % 2:
+            raise ValueError("segment_samples must be even")
+        self.hop = self.n // 2
+        f = np.fft.rfftfreq(self.n, 1.0 / self.sample_rate_hz)
+        self._amplitude = np.sqrt(np.maximum(np.asarray(psd(f), dtype=float), 0.0) * self.sample_rate_hz / 2.0)
+        self._amplitude[0] = 0.0
+        self._k = np.arange(f.size)
+        self._cache: dict[tuple[int, int], np.ndarray] = {}
+
+    # -- segments -------------------------------------------------------------------------
+    def _spectrum(self, j: int) -> np.ndarray:
+        rng = np.random.default_rng([self.seed, j + 1])
+        return np.fft.rfft(rng.standard_normal(self.n)) * self._amplitude
+
+    def _segment(self, j: int, column: int, frac: float) -> np.ndarray:
+        """``s_j(m - frac)`` for m = 0..N-1 (periodic band-limited interpolation)."""
+        key = (j, column)
+        seg = self._cache.get(key)
+        if seg is None:
+            spectrum = self._spectrum(j)
+            if frac:
+                spectrum = spectrum * np.exp(-2j * np.pi * self._k * frac / self.n)
+            seg = np.fft.irfft(spectrum, n=self.n)
+            self._cache[key] = seg
+        return seg
+
+    def _window(self, x: np.ndarray) -> np.ndarray:
+        inside = (x >= -0.5) & (x <= self.n - 0.5)
+        return np.where(inside, np.sin(np.pi * (x + 0.5) / self.n), 0.0)
+
+    def _evict(self, oldest_needed: int) -> None:
+        for key in [k for k in self._cache if k[0] < oldest_needed]:
+            del self._cache[key]
+
+    # -- public -----------------------------------------------------------------------------
+    def block(self, start: int, n_samples: int) -> np.ndarray:
+        """Samples ``start .. start + n_samples - 1`` of every output; shape (n_samples, n_delays)."""
+        if start < 0 or n_samples < 0:
+            raise ValueError("start and n_samples must be >= 0")
+        out = np.zeros((n_samples, len(self.delays_s)))
+        if n_samples == 0:
+            return out
+        idx = np.arange(start, start + n_samples)
+        oldest = None
+        for col, delay_s in enumerate(self.delays_s):
+            d = delay_s * self.sample_rate_hz
+            whole = int(np.floor(d))
+            frac = d - whole
+            # segment j covers positions x = idx - whole - frac - j*H in [-1/2, N - 1/2]
+            pos = idx - whole - frac
+            j_first = int(np.floor((pos[0] - self.n + 0.5) / self.hop)) + 1
+            j_last = int(np.floor((pos[-1] + 0.5) / self.hop))
+            j_first = max(j_first, -1)
+            oldest = j_first if oldest is None else min(oldest, j_first)
+            for j in range(j_first, j_last + 1):
+                x = pos - j * self.hop
+                w = self._window(x)
+                sel = w > 0
+                if not sel.any():
+                    continue
+                m = (idx[sel] - whole - j * self.hop) % self.n
+                out[sel, col] += w[sel] * self._segment(j, col if frac else -1, frac)[m]
+        self._evict(oldest if oldest is not None else 0)
+        return out
+
+    def describe(self) -> dict:
+        return {"method": "overlap-add of seeded periodic Gaussian segments, sine window, exact delays",
+                "segment_samples": self.n, "hop_samples": self.hop, "seed": self.seed,
+                "delays_s": list(self.delays_s), "sample_rate_hz": self.sample_rate_hz}

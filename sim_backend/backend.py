@@ -1,0 +1,240 @@
+"""The simulated rig (digital twin) behind the :mod:`drivers.interfaces` API.
+
+One :class:`SimRig` plays the DAQ card, the amplifier, the shakers, the scale model and
+the accelerometers. The analog output feeds a bounded FIFO (the card's output buffer);
+the analog input consumes it sample for sample, converts the held volts into shaker
+forces, advances the twin plant by exact ZOH (:mod:`sim_backend.plant`) and returns the
+accelerometer voltages (sensitivity, noise floor, range clipping, ADC resolution) and
+the loopback of the drive. Virtual clock by default (as fast as it can); with
+``spec.realtime`` the input returns each block no earlier than its wall-clock time and an
+empty output buffer at that moment is an underrun, as on hardware.
+
+Backend options (``[backend.sim]`` in the rig config): ``noise_v_rms`` (default 2e-5),
+``resolution_bits`` (16), ``output_buffer_s`` (0.5), ``fidelity`` ("model": the overlay
+model itself; "faithful": ``sim_backend.twin_model`` if present), ``faults`` (list of tables,
+see :mod:`sim_backend.faults` where present).
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+from analysis.scale_model import ScaleModel, ScaleModelOptions
+from drivers.interfaces import (AnalogInput, AnalogOutput, Backend, BackendSpec, Capabilities, DaqTimeoutError,
+                                ManualAmplifier, OutputUnderrunError)
+from sim_backend.plant import ZohPlant
+
+AI_RANGES_V = (1.024, 2.048, 5.12, 10.24)
+KNOWN_OPTIONS = {"noise_v_rms", "resolution_bits", "output_buffer_s", "fidelity", "faults"}
+
+
+def model_state_space(model: ScaleModel, locations: list[str], newton_per_volt: float):
+    """Continuous state space of the overlay model from drive volts to the given outputs.
+
+    Disconnected DOFs (no stiffness, damping or force: the free carbody x without rods)
+    are removed; their response is identically zero. Returns A, B, C, D with outputs in
+    the order of ``locations`` (accelerations m/s^2, displacements m).
+    """
+    am = model.model
+    keep = [i for i in range(len(am.dofs))
+            if np.any(am.K[i]) or np.any(am.C[i]) or np.any(am.Bf[i])]
+    M, K, C, Bf = am.M[np.ix_(keep, keep)], am.K[np.ix_(keep, keep)], am.C[np.ix_(keep, keep)], am.Bf[keep]
+    n = len(keep)
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+    B = np.vstack([np.zeros((n, Bf.shape[1])), Minv @ Bf]) * newton_per_volt
+    rows_c, rows_d = [], []
+    for loc in locations:
+        out = model.outputs[loc] if loc in model.outputs else model.station_output(float(loc.split("@")[1]))
+        row = out.row[keep]
+        if out.quantity == "acceleration":
+            rows_c.append(np.concatenate([-row @ Minv @ K, -row @ Minv @ C]))
+            rows_d.append(row @ Minv @ Bf * newton_per_volt)
+        else:
+            rows_c.append(np.concatenate([row, np.zeros(n)]))
+            rows_d.append(np.zeros(Bf.shape[1]))
+    return A, B, np.array(rows_c).reshape(len(locations), 2 * n), np.array(rows_d).reshape(len(locations), -1)
+
+
+class SimRig:
+    """Shared state of the simulated card: output FIFO, clock, twin plant and sensors."""
+
+    def __init__(self, spec: BackendSpec):
+        unknown = set(spec.options) - KNOWN_OPTIONS
+        if unknown:
+            raise ValueError(f"[backend.sim] unknown option {sorted(unknown)[0]!r} (known: {', '.join(sorted(KNOWN_OPTIONS))})")
+        self.spec = spec
+        self.fs = spec.sample_rate_hz
+        self.noise_v_rms = float(spec.options.get("noise_v_rms", 2e-5))
+        self.resolution_bits = int(spec.options.get("resolution_bits", 16))
+        self.capacity = max(1, int(float(spec.options.get("output_buffer_s", 0.5)) * self.fs))
+        options = spec.model if spec.model is not None else ScaleModelOptions()
+        self.model = ScaleModel(options, spec.vehicle) if spec.vehicle is not None else ScaleModel(options)
+        self.newton_per_volt = spec.amplifier_gain_a_per_v * spec.shaker_force_constant_n_per_a
+        ao_names = [c.name for c in spec.ao_channels]
+        self.sensor_idx, self.loop_idx, locations = [], [], []
+        for i, ch in enumerate(spec.ai_channels):
+            if ch.location.startswith("loopback:"):
+                self.loop_idx.append((i, ao_names.index(ch.location.split(":", 1)[1])))
+            else:
+                if ch.location not in self.model.outputs and not ch.location.startswith("carbody_z@"):
+                    raise ValueError(f"simulated rig: channel {ch.name!r} location {ch.location!r} is not a model "
+                                     f"output (known: {', '.join(self.model.outputs)}, or carbody_z@X)")
+                self.sensor_idx.append(i)
+                locations.append(ch.location)
+        self.plant = self._make_plant(locations)
+        self.sensitivity = np.array([spec.ai_channels[i].sensitivity_v_per_unit for i in self.sensor_idx])
+        self.ranges = np.array([c.range_v for c in spec.ai_channels])
+        self.rng = np.random.default_rng([spec.seed, 7919])
+        self.fifo: deque[np.ndarray] = deque()
+        self.fifo_samples = 0
+        self.consumed = 0
+        self.cond = threading.Condition()
+        self.running = False
+        self.t0 = 0.0
+
+    def _make_plant(self, locations: list[str]) -> ZohPlant:
+        fidelity = self.spec.options.get("fidelity", "model")
+        if fidelity == "model":
+            A, B, C, D = model_state_space(self.model, locations, self.newton_per_volt)
+        elif fidelity == "faithful":
+            from sim_backend import twin_model  # the more faithful twin (more modes, shaker dynamics)
+
+            A, B, C, D = twin_model.state_space(self.spec, locations)
+        else:
+            raise ValueError(f"[backend.sim] fidelity = {fidelity!r}: must be 'model' or 'faithful'")
+        return ZohPlant(A, B, C, D, 1.0 / self.fs)
+
+    # -- output side ----------------------------------------------------------------------
+    def push(self, volts: np.ndarray, timeout_s: float = 10.0) -> None:
+        volts = np.asarray(volts, dtype=float)
+        with self.cond:
+            deadline = time.monotonic() + timeout_s
+            while self.fifo_samples > 0 and self.fifo_samples + len(volts) > self.capacity:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise DaqTimeoutError("simulated rig: output buffer full (input not being read)")
+                self.cond.wait(remaining)
+            self.fifo.append(volts.copy())
+            self.fifo_samples += len(volts)
+            self.cond.notify_all()
+
+    def _pop(self, n: int) -> np.ndarray:
+        parts, need = [], n
+        while need:
+            head = self.fifo[0]
+            if len(head) <= need:
+                parts.append(self.fifo.popleft())
+                need -= len(head)
+            else:
+                parts.append(head[:need])
+                self.fifo[0] = head[need:]
+                need = 0
+        self.fifo_samples -= n
+        return np.concatenate(parts)
+
+    # -- input side ------------------------------------------------------------------------
+    def acquire(self, n: int, timeout_s: float) -> np.ndarray:
+        if self.spec.realtime:
+            due = self.t0 + (self.consumed + n) / self.fs
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        with self.cond:
+            if self.spec.realtime:
+                if self.fifo_samples < n:
+                    raise OutputUnderrunError(f"simulated rig: output buffer ran dry at sample {self.consumed}")
+            else:
+                deadline = time.monotonic() + timeout_s
+                while self.fifo_samples < n:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        raise DaqTimeoutError(f"simulated rig: no drive samples to play after {timeout_s} s")
+                    self.cond.wait(remaining)
+            volts_out = self._pop(n)
+            self.consumed += n
+            self.cond.notify_all()
+        return self._respond(volts_out)
+
+    def _respond(self, volts_out: np.ndarray) -> np.ndarray:
+        n = len(volts_out)
+        out = np.empty((n, len(self.spec.ai_channels)))
+        if self.sensor_idx:
+            response = self.plant.step_block(volts_out)
+            out[:, self.sensor_idx] = response * self.sensitivity
+        for ai, ao in self.loop_idx:
+            out[:, ai] = volts_out[:, ao]
+        out += self.noise_v_rms * self.rng.standard_normal(out.shape)
+        if self.resolution_bits:
+            lsb = self.ranges / 2 ** (self.resolution_bits - 1)
+            out = np.round(out / lsb) * lsb
+        return np.clip(out, -self.ranges, self.ranges)
+
+
+class SimAnalogOutput(AnalogOutput):
+    def __init__(self, rig: SimRig):
+        self.rig = rig
+        self.started = False
+
+    def configure(self, sample_rate_hz, channels) -> None:
+        if abs(sample_rate_hz - self.rig.fs) > 1e-9:
+            raise ValueError("simulated rig: output rate must equal the input rate (shared sample clock)")
+
+    def start(self) -> None:
+        self.started = True
+
+    def write(self, volts: np.ndarray) -> None:
+        volts = np.asarray(volts, dtype=float)
+        if volts.ndim != 2 or volts.shape[1] != len(self.rig.spec.ao_channels):
+            raise ValueError(f"simulated rig: write wants (n, {len(self.rig.spec.ao_channels)}) volts")
+        self.rig.push(volts)
+
+    def stop(self) -> None:
+        self.started = False
+        with self.rig.cond:
+            self.rig.fifo.clear()
+            self.rig.fifo_samples = 0
+            self.rig.cond.notify_all()
+
+    def close(self) -> None:
+        self.stop()
+
+    def capabilities(self) -> Capabilities:
+        return Capabilities("simulated rig AO", tuple(c.name for c in self.rig.spec.ao_channels), (10.24,), True,
+                            None, "exact ZOH twin; buffer %d samples" % self.rig.capacity)
+
+
+class SimAnalogInput(AnalogInput):
+    def __init__(self, rig: SimRig):
+        self.rig = rig
+
+    def configure(self, sample_rate_hz, channels) -> None:
+        if abs(sample_rate_hz - self.rig.fs) > 1e-9:
+            raise ValueError("simulated rig: configure with the rig's sample rate")
+
+    def start(self) -> None:
+        self.rig.running = True
+        self.rig.t0 = time.monotonic()
+
+    def read(self, n_samples: int, timeout_s: float = 10.0) -> np.ndarray:
+        return self.rig.acquire(int(n_samples), timeout_s)
+
+    def stop(self) -> None:
+        self.rig.running = False
+
+    def close(self) -> None:
+        self.stop()
+
+    def capabilities(self) -> Capabilities:
+        return Capabilities("simulated rig AI", tuple(c.name for c in self.rig.spec.ai_channels), AI_RANGES_V, True,
+                            None, f"noise {self.rig.noise_v_rms:g} V rms, {self.rig.resolution_bits}-bit")
+
+
+def create(spec: BackendSpec) -> Backend:
+    rig = SimRig(spec)
+    return Backend("sim", SimAnalogOutput(rig), SimAnalogInput(rig), ManualAmplifier(spec.amplifier_gain_a_per_v),
+                   description="simulated 1:24.5 rig (digital twin)" + (", real-time" if spec.realtime else ""),
+                   extras={"rig": rig})

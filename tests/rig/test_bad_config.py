@@ -1,0 +1,65 @@
+"""Bad configuration files: exit status 2, one line naming file and key, no traceback, no file."""
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from rig.config import default_path
+
+CASES = {
+    "unknown key": ("[session]\nduraton_s = 10\n", "duraton_s"),
+    "wrong type": ("[session]\nduration_s = \"long\"\n", "duration_s"),
+    "syntax error": ("[session\nduration_s = 10\n", "TOML syntax error"),
+    "bad class": ("[excitation]\ntrack_class = 9\n", "track_class"),
+    "negative speed": ("[excitation]\nspeed_kmh = -3.0\n", "speed_kmh"),
+    "unknown table": ("[sesion]\nduration_s = 10\n", "sesion"),
+    "bool for float": ("[session]\nsample_rate_hz = true\n", "sample_rate_hz"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_session_file(case, rig_cli, tmp_path):
+    text, needle = CASES[case]
+    session = tmp_path / "session.toml"
+    session.write_text(text)
+    out = tmp_path / "s.h5"
+    proc = rig_cli("run", session, "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert str(session) in lines[0] and needle in lines[0]
+    assert not out.exists()
+
+
+def test_missing_file(rig_cli, tmp_path):
+    proc = rig_cli("run", tmp_path / "nope.toml", "--out", tmp_path / "s.h5")
+    assert proc.returncode == 2
+    assert "nope.toml: file not found" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_bad_rig_channel(rig_cli, tmp_path):
+    rig = tmp_path / "rig.toml"
+    text = default_path("sim-rig.toml").read_text().replace('location = "loopback:shaker_rear"',
+                                                            'location = "loopback:shaker_middle"')
+    rig.write_text(text)
+    proc = rig_cli("run", "--rig", rig, "--out", tmp_path / "s.h5")
+    assert proc.returncode == 2
+    assert "shaker_middle" in proc.stderr and str(rig) in proc.stderr
+    assert not (tmp_path / "s.h5").exists()
+
+
+def test_over_limit_drive_is_refused_before_output(rig_cli, tmp_path):
+    rig = tmp_path / "rig.toml"
+    shutil.copy(default_path("sim-rig.toml"), rig)
+    rig.write_text(rig.read_text().replace("gain_a_per_v = 0.1", "gain_a_per_v = 0.001"))
+    proc = rig_cli("run", "--rig", rig, "--out", tmp_path / "s.h5")
+    assert proc.returncode == 2
+    assert "ao_range_v" in proc.stderr and "peak" in proc.stderr
+    assert not (tmp_path / "s.h5").exists()
+
+
+def test_bad_cli_argument(rig_cli, tmp_path):
+    proc = rig_cli("run", "--duration", "abc")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
