@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
     p.add_argument("--gui", action="store_true", help="open the live view (the simulated rig then runs in real time)")
     p.add_argument("--realtime", action="store_true", help="pace the simulated rig at real time")
     p.add_argument("--no-plot", action="store_true", help="skip the quick-look PSD figure after the session")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:CHANNEL]",
+                   help="inject a fault into the simulated rig (repeatable): device-lost, underrun, overrun, "
+                        "latency, stuck, saturated, nan, slow-disk; e.g. --fault nan@2.5:carbody_centre_z")
 
 
 def overrides_from_args(args) -> dict:
@@ -39,6 +42,44 @@ def overrides_from_args(args) -> dict:
     return out
 
 
+def parse_fault_arg(text: str) -> dict:
+    """``KIND[@T][:CHANNEL]`` -> a ``[backend.sim] faults`` table (checked by the simulated rig)."""
+    from rig.cli import UsageError
+
+    rest, _, channel = text.strip().partition(":")
+    kind, _, at = rest.partition("@")
+    if not kind:
+        raise UsageError(f"--fault {text!r}: expected KIND[@T][:CHANNEL], e.g. nan@2.5:carbody_centre_z")
+    out = {"kind": kind, "origin": f"--fault {text}"}
+    if at:
+        try:
+            out["at_s"] = float(at)
+        except ValueError:
+            raise UsageError(f"--fault {text!r}: time {at!r} is not a number of seconds") from None
+    if channel:
+        out["channel"] = channel
+    return out
+
+
+def with_faults(cfg, fault_args: list[str]):
+    """The config with the command line's faults appended to ``[backend.sim] faults``."""
+    import dataclasses
+
+    from rig.cli import UsageError
+
+    if not fault_args:
+        return cfg
+    if cfg.rig.backend != "sim":
+        raise UsageError(f"--fault: faults can only be injected into the simulated rig (backend is {cfg.rig.backend!r})")
+    options = {k: dict(v) if isinstance(v, dict) else v for k, v in cfg.backend_options.items()}
+    sim = options.setdefault("sim", {})
+    if not isinstance(sim, dict):
+        raise UsageError(f"{cfg.rig_file}: [backend.sim] must be a table")
+    existing = sim.get("faults", [])
+    sim["faults"] = (list(existing) if isinstance(existing, list) else [existing]) + [parse_fault_arg(a) for a in fault_args]
+    return dataclasses.replace(cfg, backend_options=options)
+
+
 def default_out() -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("rig-output") / f"session-{stamp}.h5"
@@ -48,7 +89,7 @@ def run(args) -> int:
     from rig.config import load_config
     from rig.runner import prepare, run_prepared
 
-    cfg = load_config(args.rig, args.session, overrides_from_args(args))
+    cfg = with_faults(load_config(args.rig, args.session, overrides_from_args(args)), getattr(args, "fault", []))
     out = Path(args.out) if args.out else default_out()
     if out.suffix.lower() not in (".h5", ".hdf5"):
         from rig.cli import UsageError
@@ -65,6 +106,17 @@ def run(args) -> int:
     print(f"session file: {out}  ({result.status}, {result.n_samples} samples, {result.wall_s:.1f} s wall)")
     if result.status != "completed":
         print(f"aborted: {result.abort_reason}", file=sys.stderr)
+        recorder = getattr(result, "recorder", None)
+        if recorder is not None and recorder.close_error:
+            print(f"session file: {recorder.close_error} (status in {out.name}.status.txt)", file=sys.stderr)
+        if recorder is not None and recorder.poisoned:
+            # libhdf5 cannot close a file after a failed write and may crash doing so at exit:
+            # everything is flushed and the drive is off, so leave without touching it again.
+            import os
+
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
         return 1
     if not args.no_plot:
         from rig.analyze_session import analyze

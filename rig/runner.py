@@ -7,6 +7,7 @@ backend and file with the session's status.
 """
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
@@ -16,7 +17,7 @@ from pathlib import Path
 from drivers.interfaces import BackendSpec, DaqError
 from drivers.registry import UnknownBackendError, open_backend
 from rig.config import Config, ConfigError
-from rig.recorder import SessionRecorder
+from rig.recorder import RecorderError, SessionRecorder
 from rig.session import LiveBus, SessionResult, SessionRunner
 from rig.setup import (DriveLimitError, ai_attributes, backend_spec, channel_limits, check_drive_limits,
                        excitation_spec, file_attributes, scale_model)
@@ -73,22 +74,33 @@ def _progress_printer(runner: SessionRunner, total: int, fs: float, stop: thread
     sys.stderr.write("\n")
 
 
-def run_prepared(prepared: PreparedSession, progress: bool = False, runner_hook=None) -> SessionResult:
+def run_prepared(prepared: PreparedSession, progress: bool = False, runner_hook=None,
+                 runner_options: dict | None = None, recorder_options: dict | None = None) -> SessionResult:
     """Open the backend, record the session, close everything; returns the result.
 
-    ``runner_hook(runner)`` is called once the runner exists (the GUI uses it)."""
+    ``runner_hook(runner)`` is called once the runner exists (the GUI uses it);
+    ``runner_options`` / ``recorder_options``: extra keyword arguments of
+    :class:`SessionRunner` / :class:`SessionRecorder` (queue size, disk reserve, ...).
+    ``result.recorder`` is the recorder (``poisoned``, ``close_error`` tell about write failures)."""
     cfg = prepared.cfg
     backend = open_prepared_backend(prepared)
     recorder = None
     result = None
     try:
-        backend.ao.configure(cfg.session.sample_rate_hz, prepared.spec.ao_channels)
-        backend.ai.configure(cfg.session.sample_rate_hz, prepared.spec.ai_channels)
-        recorder = SessionRecorder(prepared.out, prepared.attrs, ai_attributes(cfg), list(cfg.daq.ao_channels),
-                                   chunk_samples=max(cfg.session.block_size, 1000))
+        try:
+            backend.ao.configure(cfg.session.sample_rate_hz, prepared.spec.ao_channels)
+            backend.ai.configure(cfg.session.sample_rate_hz, prepared.spec.ai_channels)
+        except (ValueError, DaqError) as exc:
+            raise ConfigError(f"backend {prepared.spec.name!r}: {exc}") from None
+        rec_opts = {"io_hook": backend.extras.get("recorder_io_hook"), **(recorder_options or {})}
+        try:
+            recorder = SessionRecorder(prepared.out, prepared.attrs, ai_attributes(cfg), list(cfg.daq.ao_channels),
+                                       chunk_samples=max(cfg.session.block_size, 1000), **rec_opts)
+        except RecorderError as exc:
+            raise ConfigError(str(exc)) from None
         runner = SessionRunner(backend, recorder, prepared.excitation, cfg.n_samples, cfg.session.sample_rate_hz,
                                cfg.session.block_size, cfg.session.ramp_s, cfg.session.ramp_down_max_s,
-                               channel_limits(cfg), live_bus=prepared.live_bus)
+                               channel_limits(cfg), live_bus=prepared.live_bus, **(runner_options or {}))
         if runner_hook is not None:
             runner_hook(runner)
         stop = threading.Event()
@@ -103,13 +115,33 @@ def run_prepared(prepared: PreparedSession, progress: bool = False, runner_hook=
             stop.set()
             if printer:
                 printer.join(1.0)
+        result.recorder = recorder
         return result
     finally:
         backend.close()
-        if recorder is not None:
-            status = result.status if result is not None else "aborted"
-            reason = result.abort_reason if result is not None else "session runner failed"
-            timing = backend.ao.timing_report() if hasattr(backend.ao, "timing_report") else {}
-            recorder.close(status, reason, {"n_samples_recorded": result.n_samples if result else 0,
-                                            "closed_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                                            "output_timing_json": timing or {}})
+        quiet = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if quiet else None  # the file gets its status
+        try:
+            _close_recorder(backend, recorder, result)
+        finally:
+            if quiet:
+                signal.signal(signal.SIGINT, old)
+
+
+def _close_recorder(backend, recorder, result) -> None:
+    """Write the final status (never raises; see SessionRecorder.close)."""
+    if recorder is None:
+        return
+    status = result.status if result is not None else "aborted"
+    reason = result.abort_reason if result is not None else "session runner failed"
+    timing = {}
+    try:
+        timing = backend.ao.timing_report() if hasattr(backend.ao, "timing_report") else {}
+    except Exception:  # noqa: BLE001 - a lost device may not report
+        pass
+    n_rec = 0
+    if not recorder.poisoned:
+        n_rec = int(min(recorder.ai.shape[0], recorder.ao.shape[0]))
+    recorder.close(status, reason, {"n_samples_recorded": n_rec,
+                                    "closed_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                                    "output_timing_json": timing or {}})

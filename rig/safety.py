@@ -1,10 +1,15 @@
-"""Safety monitors applied to every acquired block, and the abort ramp.
+"""Safety monitors applied to every acquired block, and the ramps of the drive level.
 
-Monitors are pure checks on a block of input volts; each returns the list of
-violations ``(kind, detail)``; the session runner turns the first into an abort.
+Monitors are checks on a block of input volts; each returns the list of violations
+``(kind, detail)``; the session runner turns the first into an abort. :class:`RmsWindow`
+keeps the running rms over a window longer than one block (the rms abort limits);
+:class:`StuckDetector` flags a sensor whose reading stops changing while it is driven.
+:class:`LevelRamp` makes every change of the drive level (ramp-up, a new level, the abort
+ramp-down) a raised-cosine transition instead of a step.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,3 +62,92 @@ def ramp_down_factor(index_since_start: np.ndarray, ramp_samples: int) -> np.nda
     out = 0.5 * (1 + np.cos(np.pi * np.clip(i + 1, 0, ramp_samples) / ramp_samples))
     out[i < 0] = 1.0
     return out
+
+
+class RmsWindow:
+    """Running rms per channel over the last ``window_samples`` (whole blocks; bounded memory).
+
+    ``update(volts (n, n_ch))`` returns the rms (n_ch,) over the window including this block."""
+
+    def __init__(self, window_samples: int):
+        self.window = max(1, int(window_samples))
+        self._blocks: deque[tuple[int, np.ndarray]] = deque()
+        self._n = 0
+        self._sum: np.ndarray | None = None
+
+    def update(self, volts: np.ndarray) -> np.ndarray:
+        sq = np.sum(np.asarray(volts, dtype=float) ** 2, axis=0)
+        self._blocks.append((len(volts), sq))
+        self._n += len(volts)
+        self._sum = sq.copy() if self._sum is None else self._sum + sq
+        while len(self._blocks) > 1 and self._n - self._blocks[0][0] >= self.window:
+            n0, s0 = self._blocks.popleft()
+            self._n -= n0
+            self._sum -= s0
+        return np.sqrt(np.maximum(self._sum, 0.0) / self._n)
+
+
+class StuckDetector:
+    """Flags a channel whose reading has not changed at all for ``window_samples`` while armed.
+
+    A live accelerometer behind a converter always moves by at least one code (noise, drive);
+    an exactly constant reading over the window means a stuck sensor or a dead conditioner,
+    and the abort limits on that channel are blind. Arm it only while the drive is on."""
+
+    def __init__(self, names: list[str], window_samples: int):
+        self.names = list(names)
+        self.window = max(2, int(window_samples))
+        self._value = np.full(len(names), np.nan)
+        self._since = np.zeros(len(names), dtype=np.int64)
+
+    def update(self, volts: np.ndarray, armed: bool) -> list[tuple[str, str]]:
+        volts = np.asarray(volts, dtype=float)
+        found = []
+        for i in range(volts.shape[1]):
+            col = volts[:, i]
+            const = bool(np.all(col == col[0]))
+            if const and col[0] == self._value[i]:
+                self._since[i] += len(col)
+            elif const:
+                self._value[i], self._since[i] = col[0], len(col)
+            else:
+                self._value[i], self._since[i] = col[-1], int(np.argmax(col[::-1] != col[-1]))
+            if armed and self._since[i] >= self.window:
+                found.append(("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for "
+                                        f"{self._since[i]} samples"))
+        return found
+
+
+class LevelRamp:
+    """The drive level as a function of the sample index: raised-cosine transitions.
+
+    ``set(target, at, n)`` starts a transition from the present level at sample ``at`` to
+    ``target`` over ``n`` samples; ``factor(index)`` returns the level (n,) for sample indices.
+    Only the latest transition matters: it starts from wherever the previous one had got to."""
+
+    def __init__(self, level: float = 1.0):
+        self._from = self._to = float(level)
+        self._at, self._n = 0, 0
+
+    @property
+    def target(self) -> float:
+        return self._to
+
+    def level_at(self, index: int) -> float:
+        return float(self.factor(np.array([index]))[0])
+
+    def set(self, target: float, at: int, n_samples: int) -> None:
+        start = self.level_at(at)
+        self._from, self._to, self._at, self._n = start, float(target), int(at), max(0, int(n_samples))
+
+    def factor(self, index: np.ndarray) -> np.ndarray:
+        i = np.asarray(index, dtype=float)
+        if self._n <= 0:
+            return np.where(i < self._at, self._from, self._to)
+        x = np.clip((i - self._at + 1) / self._n, 0.0, 1.0)
+        shape = 0.5 * (1 - np.cos(np.pi * x))
+        return self._from + (self._to - self._from) * shape
+
+    def done_at(self) -> int:
+        """First sample index at which the present transition is complete."""
+        return self._at + max(self._n - 1, 0)

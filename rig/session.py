@@ -5,29 +5,39 @@ States (DESIGN.md)::
     idle -> pretest -> ramp-up -> run -> ramp-down -> done
                  \\________ any fault, limit or interrupt ______/-> aborted
 
-The output thread streams drive blocks to ``backend.ao`` (the excitation already
-carries the fade-in/out); the input thread reads ``backend.ai`` block by block, runs the
-safety monitors and feeds the live bus; the recorder thread writes both to HDF5 through
-a bounded queue. On any abort the output is ramped from its present level to zero within
-``ramp_down_max_s``, the amplifier disabled, the reason written to ``/events`` and
-``abort_reason`` and the file closed with ``status = "aborted"``. Shutdown always runs in
-``finally``.
+The output thread streams drive blocks to ``backend.ao`` no more than ``lead_blocks`` ahead
+of what the input has read back (what the device has played), so that an abort can bring
+the drive to zero within ``ramp_down_max_s`` of being requested. The excitation carries
+the session's fade-in/out; every other level change (:meth:`SessionRunner.set_level`, the
+abort) is a raised-cosine ramp of :class:`rig.safety.LevelRamp`. The input thread reads
+``backend.ai`` block by block, runs the safety monitors (non-finite samples, over-range,
+per-channel peak and running-rms abort limits, stuck sensors) and feeds the live bus; the
+recorder thread writes both to HDF5 through a bounded queue (a full queue in real time is a
+write error: acquisition and output never wait on the disk).
+
+Every way a session ends other than completion - SIGINT, SIGTERM, a device error, an
+underrun, an overrun, a limit, a write error, a full disk - requests an abort: the drive is
+ramped from its present level to zero, the amplifier disabled, the reason written to
+``/events`` (and by the caller to ``abort_reason``) and the status is "aborted". A lost
+output device cannot be ramped: the amplifier is disabled at once (docs/safety.md).
 """
 from __future__ import annotations
 
+import dataclasses
 import enum
 import queue
 import signal
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from drivers.interfaces import Backend, DaqError
-from rig.recorder import RecorderError, SessionRecorder
-from rig.safety import ChannelLimit, check_block, ramp_down_factor
+from drivers.interfaces import Backend, DaqError, DeviceLostError, InputOverrunError
+from rig.recorder import DiskFullError, RecorderError, SessionRecorder
+from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_block
+
+IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
 
 
 class State(str, enum.Enum):
@@ -47,6 +57,9 @@ class SessionResult:
     n_samples: int
     wall_s: float
     events: list = field(default_factory=list)
+    abort_kind: str = ""
+    ramp_end_sample: int | None = None  # last commanded sample + 1 after an abort ramp
+    recorder: object = None  # set by rig.runner.run_prepared
 
 
 class LiveBus:
@@ -56,7 +69,9 @@ class LiveBus:
     counted in ``dropped``. ``drain`` returns and removes everything queued."""
 
     def __init__(self, max_blocks: int = 256):
-        self._q: deque = deque(maxlen=max_blocks)
+        from collections import deque
+
+        self._q = deque(maxlen=max_blocks)
         self._lock = threading.Lock()
         self.dropped = 0
 
@@ -75,26 +90,49 @@ class LiveBus:
 
 class SessionRunner:
     """Runs one session; see the module docstring. ``excitation.block(start, n)`` returns
-    ``(z0 (n, 2), volts (n, 2))``; ``limits``: one :class:`ChannelLimit` per input channel."""
+    ``(z0 (n, 2), volts (n, 2))``; ``limits``: one :class:`ChannelLimit` per input channel.
+
+    ``realtime``: the backend plays by a wall clock (hardware, or the simulated rig with
+    ``--realtime``); None = ask the backend. Then a recorder queue full for ``queue_wait_s``
+    ends the session; on the virtual clock the disk only slows the session down."""
 
     def __init__(self, backend: Backend, recorder: SessionRecorder, excitation, n_samples: int,
                  sample_rate_hz: float, block_size: int, ramp_s: float, ramp_down_max_s: float,
-                 limits: list[ChannelLimit], live_bus: LiveBus | None = None, queue_blocks: int = 64):
+                 limits: list[ChannelLimit], live_bus: LiveBus | None = None, queue_blocks: int = 64,
+                 realtime: bool | None = None, lead_blocks: int = 2, rms_window_s: float = 1.0,
+                 stuck_window_s: float = 0.5, queue_wait_s: float = 0.05):
         self.backend, self.recorder, self.excitation = backend, recorder, excitation
         self.n_samples, self.fs, self.block = int(n_samples), float(sample_rate_hz), int(block_size)
         self.ramp_samples = int(round(ramp_s * self.fs))
         self.ramp_down_samples = max(1, int(round(ramp_down_max_s * self.fs)))
+        self.lead_samples = max(1, int(lead_blocks)) * self.block
         self.limits = limits
+        self._peak_limits = [dataclasses.replace(lim, rms_units=None) for lim in limits]  # rms: running window
         self.live_bus = live_bus
+        if realtime is None:
+            realtime = bool(backend.extras.get("realtime", backend.name != "sim"))
+        self.realtime = realtime
+        self.queue_wait_s = float(queue_wait_s) if realtime else 600.0
         self.state = State.IDLE
         self.written = 0  # drive samples handed to the output
-        self.acquired = 0  # input samples read
+        self.acquired = 0  # input samples read (the device has played this far)
         self.n_final: int | None = None
+        self.level = LevelRamp(1.0)
+        self._level_lock = threading.Lock()
         self._abort_reason: str | None = None
         self._abort_kind = ""
-        self._abort_lock = threading.Lock()
-        self._progress = threading.Condition()
-        self._rec_q: queue.Queue = queue.Queue(maxsize=queue_blocks)
+        self._abort_sample = 0
+        self._abort_lock = threading.RLock()
+        self._progress = threading.Condition()  # an RLock inside: safe from the signal handler
+        self._rec_q: queue.Queue = queue.Queue(maxsize=max(4, int(queue_blocks)))
+        self._pending_events: list[tuple[float, str, str]] = []
+        self._events_lock = threading.Lock()
+        self._record_data = True  # False after a dropped block: the file ends where it is contiguous
+        self._input_done = False
+        self._amp_off = False
+        self._ramp_end: int | None = None
+        self.rms = RmsWindow(int(round(rms_window_s * self.fs)))
+        self.stuck = StuckDetector([lim.name for lim in limits], int(round(stuck_window_s * self.fs)))
         self.events: list[tuple[float, str, str]] = []
 
     # -- control ------------------------------------------------------------------------
@@ -102,7 +140,9 @@ class SessionRunner:
         """Ask for a ramp-down to zero and an aborted session (thread- and signal-safe)."""
         with self._abort_lock:
             if self._abort_reason is None:
-                self._abort_reason, self._abort_kind = reason, kind
+                self._abort_reason, self._abort_kind, self._abort_sample = reason, kind, self.acquired
+        if kind in IMMEDIATE_OFF_KINDS:
+            self._amplifier_off(f"{kind}: the drive cannot be ramped, amplifier disabled at once")
         with self._progress:
             self._progress.notify_all()
 
@@ -110,108 +150,220 @@ class SessionRunner:
     def aborting(self) -> bool:
         return self._abort_reason is not None
 
-    def _event(self, sample: int, kind: str, detail: str = "") -> None:
-        self.events.append((sample / self.fs, kind, detail))
-        try:
-            self._rec_q.put(("event", sample / self.fs, kind, detail), timeout=1.0)
-        except queue.Full:
-            pass
+    def set_level(self, level: float, ramp_s: float | None = None) -> None:
+        """Change the drive level (0..1 of the planned drive) along a raised-cosine ramp."""
+        if not 0.0 <= float(level) <= 1.0:
+            raise ValueError(f"level {level!r}: must be between 0 and 1 (the drive limits were checked at 1)")
+        n = self.ramp_samples if ramp_s is None else int(round(float(ramp_s) * self.fs))
+        with self._level_lock:
+            at = self.written
+            self.level.set(float(level), at, max(n, 1))
+        self._event(at, "level", f"level -> {float(level):g} over {max(n, 1) / self.fs:g} s")
 
-    def _set_state(self, state: State, sample: int) -> None:
+    def _amplifier_off(self, why: str) -> None:
+        with self._abort_lock:
+            if self._amp_off:
+                return
+            self._amp_off = True
+        try:
+            self.backend.amplifier.disable()
+            self._event(self.acquired, "amplifier", f"disabled ({why})")
+        except Exception as exc:  # noqa: BLE001 - disable must never stop the shutdown
+            self._event(self.acquired, "amplifier", f"disable failed: {exc}")
+
+    def _event(self, sample: int, kind: str, detail: str = "") -> None:
+        ev = (sample / self.fs, kind, detail)
+        with self._events_lock:
+            self.events.append(ev)
+            self._pending_events.append(ev)
+
+    def _set_state(self, state: State, sample: int, detail: str = "") -> None:
         if state != self.state:
             self.state = state
             if state in (State.RAMP_UP, State.RAMP_DOWN, State.RUN):
-                self._event(sample, "ramp" if state != State.RUN else "run", state.value)
+                self._event(sample, "ramp" if state != State.RUN else "run", detail or state.value)
+
+    def _state_for(self, pos: int) -> State:
+        if self.aborting or pos >= self.n_samples - self.ramp_samples:
+            return State.RAMP_DOWN
+        if pos < self.ramp_samples:
+            return State.RAMP_UP
+        with self._level_lock:
+            moving = pos <= self.level.done_at()
+            up = self.level.target >= self.level.level_at(pos)
+        if moving:
+            return State.RAMP_UP if up else State.RAMP_DOWN
+        return State.RUN
 
     # -- threads --------------------------------------------------------------------------
+    def _start_abort_ramp(self, pos: int) -> int:
+        """Ramp from ``pos`` so the drive is zero ``ramp_down_max_s`` after the request; returns the end."""
+        queued = max(0, pos - self._abort_sample)  # still played at the old level
+        n = self.ramp_down_samples - queued - self.block  # one block of slack for the read in progress
+        n = max(n, min(self.block, self.ramp_down_samples) // 2, 1)
+        with self._level_lock:
+            self.level.set(0.0, pos, n)
+        self._set_state(State.RAMP_DOWN, pos, f"abort ramp-down over {n} samples ({n / self.fs:g} s)")
+        self._event(self._abort_sample, "abort", f"{self._abort_kind}: {self._abort_reason}")
+        return min(self.n_samples, pos + n)
+
     def _output_loop(self) -> None:
-        start, abort_at = 0, None
+        pos, end, failures = 0, self.n_samples, 0
         try:
-            while start < self.n_samples:
-                n = min(self.block, self.n_samples - start)
-                z0, volts = self.excitation.block(start, n)
-                if self.aborting:
-                    if abort_at is None:
-                        abort_at = start
-                        self._set_state(State.RAMP_DOWN, start)
-                        self._event(start, "abort", self._abort_reason or "")
-                    volts = volts * ramp_down_factor(np.arange(start, start + n) - abort_at,
-                                                     self.ramp_down_samples)[:, None]
-                elif start >= self.n_samples - self.ramp_samples:
-                    self._set_state(State.RAMP_DOWN, start)
-                elif start >= self.ramp_samples:
-                    self._set_state(State.RUN, start)
-                self.backend.ao.write(volts)
-                self._put(("out", start, volts, z0))
-                start += n
+            while pos < end:
                 with self._progress:
-                    self.written = start
+                    while (pos - self.acquired >= self.lead_samples and not self.aborting
+                           and not self._input_done):
+                        self._progress.wait(0.2)
+                if self.aborting and self._ramp_end is None:
+                    if self._abort_kind in IMMEDIATE_OFF_KINDS:
+                        break
+                    end = self._ramp_end = self._start_abort_ramp(pos)
+                    if pos >= end:
+                        break
+                n = min(self.block, end - pos)
+                z0, volts = self.excitation.block(pos, n)
+                with self._level_lock:
+                    volts = volts * self.level.factor(np.arange(pos, pos + n))[:, None]
+                if self._ramp_end is not None and pos + n >= self._ramp_end:
+                    volts[-1] = 0.0  # the ramp ends on zero exactly
+                self._set_state(self._state_for(pos), pos)
+                try:
+                    self.backend.ao.write(volts)
+                except DaqError as exc:
+                    self.request_abort(f"output: {exc}", exc.kind)
+                    failures += 1
+                    if isinstance(exc, DeviceLostError) or failures > 2:
+                        break
+                    continue  # the device is still there: this block again, now on the ramp
+                self._put(("out", pos, volts, z0))
+                pos += n
+                with self._progress:
+                    self.written = pos
                     self._progress.notify_all()
-                if abort_at is not None and start - abort_at >= self.ramp_down_samples:
-                    break
-        except DaqError as exc:
-            self.request_abort(f"output: {exc}", exc.kind)
-        except RecorderError as exc:
-            self.request_abort(str(exc), "write-error")
         except Exception as exc:  # noqa: BLE001 - any failure must still end the session cleanly
             self.request_abort(f"output thread failed: {type(exc).__name__}: {exc}", "abort")
         finally:
             with self._progress:
-                self.n_final = start
+                self.n_final = pos
                 self._progress.notify_all()
 
     def _input_loop(self) -> None:
-        pos = 0
+        pos, errors, record = 0, 0, True
+        give_up = max(3, int(self.ramp_down_samples / max(self.block, 1)) * 2)
         try:
             while True:
                 with self._progress:
                     while self.written <= pos and self.n_final is None:
-                        self._progress.wait(0.5)
+                        self._progress.wait(0.2)
                     limit = self.n_final if self.n_final is not None else self.written
                 if pos >= limit:
                     break
                 n = min(self.block, limit - pos)
-                volts = self.backend.ai.read(n)
-                self._put(("in", pos, volts))
+                try:
+                    volts = self.backend.ai.read(n)
+                except DeviceLostError as exc:
+                    self.request_abort(f"input: {exc}", exc.kind)
+                    break
+                except InputOverrunError as exc:  # these samples are gone; the device plays on
+                    self.request_abort(f"input: {exc}", exc.kind)
+                    record = False
+                    pos += n
+                    self._advance(pos)
+                    continue
+                except DaqError as exc:
+                    self.request_abort(f"input: {exc}", exc.kind)
+                    errors += 1
+                    if errors > give_up:
+                        break
+                    time.sleep(min(0.05, self.block / self.fs / 2))
+                    continue
+                errors = 0
+                if record:
+                    self._put(("in", pos, volts))
                 if self.live_bus is not None:
                     self.live_bus.push(pos, volts)
-                for kind, detail in check_block(self.limits, volts):
-                    self._event(pos, kind, detail)
-                    self.request_abort(detail, kind)
-                    break
                 pos += n
-                self.acquired = pos
-        except DaqError as exc:
-            self.request_abort(f"input: {exc}", exc.kind)
-        except RecorderError as exc:
-            self.request_abort(str(exc), "write-error")
+                self._advance(pos)
+                self._check(pos - n, n, volts)
         except Exception as exc:  # noqa: BLE001
             self.request_abort(f"input thread failed: {type(exc).__name__}: {exc}", "abort")
+        finally:
+            with self._progress:
+                self._input_done = True
+                self._progress.notify_all()
+
+    def _advance(self, pos: int) -> None:
+        with self._progress:
+            self.acquired = pos
+            self._progress.notify_all()
+
+    def _check(self, pos: int, n: int, volts: np.ndarray) -> None:
+        rms_v = self.rms.update(volts) if np.all(np.isfinite(volts)) else None
+        found = check_block(self._peak_limits, volts)
+        if rms_v is not None:
+            for i, lim in enumerate(self.limits):
+                rms_units = rms_v[i] / lim.sensitivity_v_per_unit
+                if lim.rms_units is not None and rms_units > lim.rms_units:
+                    found.append(("limit", f"{lim.name}: rms {rms_units:.4g} {lim.unit} over the last "
+                                           f"{self.rms.window / self.fs:g} s exceeds the abort limit "
+                                           f"{lim.rms_units:g} {lim.unit}"))
+        armed = self.state == State.RUN and not self.aborting
+        found += self.stuck.update(volts, armed) if rms_v is not None else []
+        if found and not self.aborting:
+            kind, detail = found[0]
+            self._event(pos + n, kind, detail)
+            self.request_abort(detail, kind)
 
     def _put(self, item) -> None:
+        if not self._record_data:
+            return
         try:
-            self._rec_q.put(item, timeout=5.0)
+            self._rec_q.put(item, timeout=self.queue_wait_s)
         except queue.Full:
-            raise RecorderError(f"{self.recorder.path}: recorder cannot keep up (queue full for 5 s)") from None
+            self._record_data = False  # no hole in the file: it ends where it is contiguous
+            self.request_abort(f"{self.recorder.path}: recorder cannot keep up (queue full for "
+                               f"{self.queue_wait_s:g} s: disk too slow)", "write-error")
+
+    def _flush_events(self, failed: bool) -> bool:
+        with self._events_lock:
+            pending, self._pending_events = self._pending_events, []
+        for ev in pending:
+            if failed:
+                break
+            try:
+                self.recorder.event(*ev)
+            except RecorderError as exc:
+                failed = True
+                self.request_abort(str(exc), "write-error")
+        return failed
 
     def _record_loop(self) -> None:
         failed = False
         while True:
-            item = self._rec_q.get()
-            if item is None:
-                return
-            if failed:
-                continue
             try:
-                if item[0] == "in":
-                    self.recorder.write_input(item[1], item[2])
-                elif item[0] == "out":
-                    self.recorder.write_output(item[1], item[2], item[3])
-                else:
-                    self.recorder.event(item[1], item[2], item[3])
-            except RecorderError as exc:
-                failed = True
-                self.request_abort(str(exc), "write-error")
+                item = self._rec_q.get(timeout=0.2)
+            except queue.Empty:
+                failed = self._flush_events(failed)
+                continue
+            if item is None:
+                self._flush_events(failed)
+                return
+            if not failed:
+                try:
+                    if item[0] == "in":
+                        self.recorder.write_input(item[1], item[2])
+                    else:
+                        self.recorder.write_output(item[1], item[2], item[3])
+                except DiskFullError as exc:  # the recorder keeps the ramp-down within its reserve
+                    self.request_abort(str(exc), "disk-full")
+                except RecorderError as exc:
+                    failed = True
+                    self.request_abort(str(exc), "write-error")
+                except Exception as exc:  # noqa: BLE001
+                    failed = True
+                    self.request_abort(f"recorder failed: {type(exc).__name__}: {exc}", "write-error")
+            failed = self._flush_events(failed)
 
     # -- main ----------------------------------------------------------------------------------
     def run(self, install_signal_handlers: bool = True) -> SessionResult:
@@ -227,40 +379,55 @@ class SessionRunner:
         started = False
         try:
             self._set_state(State.PRETEST, 0)
-            self._event(0, "start", f"{self.n_samples} samples at {self.fs:g} Hz")
-            self.backend.amplifier.enable()
-            self.backend.ao.start()
-            self._set_state(State.RAMP_UP, 0)
-            out_thread.start()
-            started = True
-            with self._progress:  # pre-fill two blocks before the input starts
-                while self.written < min(2 * self.block, self.n_samples) and self.n_final is None:
-                    self._progress.wait(0.5)
-            self.backend.ai.start()
-            in_thread.start()
-            while out_thread.is_alive() or in_thread.is_alive():
-                out_thread.join(0.05)
-                in_thread.join(0.05)
+            self._event(0, "start", f"{self.n_samples} samples at {self.fs:g} Hz, ramp-down max "
+                                    f"{self.ramp_down_samples / self.fs:g} s")
+            if not self.aborting:
+                self.backend.amplifier.enable()
+                self.backend.ao.start()
+                self._set_state(State.RAMP_UP, 0)
+                out_thread.start()
+                started = True
+                with self._progress:  # pre-fill the lead before the input starts
+                    while self.written < min(self.lead_samples, self.n_samples) and self.n_final is None:
+                        self._progress.wait(0.2)
+                self.backend.ai.start()
+                in_thread.start()
+                while out_thread.is_alive() or in_thread.is_alive():
+                    out_thread.join(0.05)
+                    in_thread.join(0.05)
         except DaqError as exc:
             self.request_abort(f"start: {exc}", exc.kind)
+        except Exception as exc:  # noqa: BLE001
+            self.request_abort(f"start failed: {type(exc).__name__}: {exc}", "abort")
         finally:
             if started:
+                with self._progress:
+                    self._progress.notify_all()
                 out_thread.join(10.0)
                 in_thread.join(10.0)
-            for action in (self.backend.ao.stop, self.backend.amplifier.disable, self.backend.ai.stop):
+            lost = self._abort_kind in IMMEDIATE_OFF_KINDS
+            if not lost:
                 try:
-                    action()
+                    self.backend.ao.stop()
                 except Exception as exc:  # noqa: BLE001 - keep shutting down
-                    self.events.append((self.written / self.fs, "abort", f"shutdown: {exc}"))
-            end = self.n_final if self.n_final is not None else self.written
+                    self._event(self.written, "abort", f"output stop failed: {exc}")
+            self._amplifier_off("session ended" if not self.aborting else "after the ramp-down")
+            try:
+                self.backend.ai.stop()
+            except Exception:  # noqa: BLE001
+                pass
+            end = min(self.n_final if self.n_final is not None else self.written, self.acquired)
             status = "aborted" if self.aborting else "completed"
-            self._event(end, "stop", status if not self.aborting else f"aborted: {self._abort_reason}")
+            self._event(max(self.written, self.acquired), "stop",
+                        status if not self.aborting else f"aborted: {self._abort_reason}")
             self._rec_q.put(None)
-            recorder_thread.join(30.0)
+            recorder_thread.join(120.0)
             self.state = State.ABORTED if self.aborting else State.DONE
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
-        return SessionResult(status, self._abort_reason or "", end, time.monotonic() - t_wall, list(self.events))
+        return SessionResult(status, self._abort_reason or "", end, time.monotonic() - t_wall, list(self.events),
+                             self._abort_kind, self._ramp_end)
 
     def _on_signal(self, signum, _frame) -> None:
-        self.request_abort(f"interrupted by {signal.Signals(signum).name}", "abort")
+        name = signal.Signals(signum).name
+        self.request_abort(f"interrupted by {name}", "interrupt" if signum == signal.SIGINT else "terminate")

@@ -24,7 +24,8 @@ import numpy as np
 
 from analysis.scale_model import ScaleModel, ScaleModelOptions
 from drivers.interfaces import (AnalogInput, AnalogOutput, Backend, BackendSpec, Capabilities, DaqTimeoutError,
-                                ManualAmplifier, OutputUnderrunError)
+                                DeviceLostError, InputOverrunError, ManualAmplifier, OutputUnderrunError)
+from sim_backend.faults import FaultInjector, parse_faults
 from sim_backend.plant import ZohPlant
 
 AI_RANGES_V = (1.024, 2.048, 5.12, 10.24)
@@ -95,6 +96,20 @@ class SimRig:
         self.cond = threading.Condition()
         self.running = False
         self.t0 = 0.0
+        self.faults = FaultInjector(parse_faults(spec.options.get("faults"), [c.name for c in spec.ai_channels]),
+                                    self.fs, [c.name for c in spec.ai_channels], self.ranges)
+        self.lost = False  # device-lost fault struck: every call fails from now on
+        self.held_after_loss_v: np.ndarray | None = None  # what the D/A holds after the loss
+        self.last_played_v = np.zeros(len(spec.ao_channels))
+        self.played_tail: deque[np.ndarray] = deque(maxlen=64)  # the last played blocks (a scope on the D/A)
+        self.amplifier_enabled = False
+        self.amplifier_disabled_at: int | None = None  # consumed-sample count when the amplifier went off
+
+    def set_amplifier(self, enabled: bool) -> None:
+        """The amplifier's enable line (works even when the card is lost: a separate relay)."""
+        if self.amplifier_enabled and not enabled:
+            self.amplifier_disabled_at = self.consumed
+        self.amplifier_enabled = bool(enabled)
 
     def _make_plant(self, locations: list[str]) -> ZohPlant:
         fidelity = self.spec.options.get("fidelity", "model")
@@ -111,13 +126,18 @@ class SimRig:
     # -- output side ----------------------------------------------------------------------
     def push(self, volts: np.ndarray, timeout_s: float = 10.0) -> None:
         volts = np.asarray(volts, dtype=float)
+        stall = self.faults.write_stall_s(self.consumed) if self.faults.faults else 0.0
+        if stall > 0:
+            time.sleep(stall)
         with self.cond:
             deadline = time.monotonic() + timeout_s
-            while self.fifo_samples > 0 and self.fifo_samples + len(volts) > self.capacity:
+            while self.fifo_samples > 0 and self.fifo_samples + len(volts) > self.capacity and not self.lost:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise DaqTimeoutError("simulated rig: output buffer full (input not being read)")
                 self.cond.wait(remaining)
+            if self.lost:
+                raise DeviceLostError("simulated rig: device lost (USB disconnected)")
             self.fifo.append(volts.copy())
             self.fifo_samples += len(volts)
             self.cond.notify_all()
@@ -144,6 +164,14 @@ class SimRig:
             if delay > 0:
                 time.sleep(delay)
         with self.cond:
+            fault = self.faults.stream_error(self.consumed) if self.faults.faults else None
+            if fault == "device-lost":
+                if not self.lost:
+                    self.lost, self.held_after_loss_v = True, self.last_played_v.copy()
+                    self.cond.notify_all()
+                raise DeviceLostError(f"simulated rig: device lost (USB disconnected) at sample {self.consumed}")
+            if fault == "underrun":
+                raise OutputUnderrunError(f"simulated rig: output buffer ran dry at sample {self.consumed}")
             if self.spec.realtime:
                 if self.fifo_samples < n:
                     raise OutputUnderrunError(f"simulated rig: output buffer ran dry at sample {self.consumed}")
@@ -155,11 +183,17 @@ class SimRig:
                         raise DaqTimeoutError(f"simulated rig: no drive samples to play after {timeout_s} s")
                     self.cond.wait(remaining)
             volts_out = self._pop(n)
+            start = self.consumed
             self.consumed += n
+            self.last_played_v = volts_out[-1].copy()
+            self.played_tail.append(volts_out)
             self.cond.notify_all()
-        return self._respond(volts_out)
+        volts_in = self._respond(volts_out, start)
+        if fault == "overrun":
+            raise InputOverrunError(f"simulated rig: input samples {start}..{start + n - 1} lost (buffer overwritten)")
+        return volts_in
 
-    def _respond(self, volts_out: np.ndarray) -> np.ndarray:
+    def _respond(self, volts_out: np.ndarray, start: int = 0) -> np.ndarray:
         n = len(volts_out)
         out = np.empty((n, len(self.spec.ai_channels)))
         if self.sensor_idx:
@@ -171,7 +205,8 @@ class SimRig:
         if self.resolution_bits:
             lsb = self.ranges / 2 ** (self.resolution_bits - 1)
             out = np.round(out / lsb) * lsb
-        return np.clip(out, -self.ranges, self.ranges)
+        out = np.clip(out, -self.ranges, self.ranges)
+        return self.faults.apply_sensor(start, out) if self.faults.faults else out
 
 
 class SimAnalogOutput(AnalogOutput):
@@ -235,6 +270,7 @@ class SimAnalogInput(AnalogInput):
 
 def create(spec: BackendSpec) -> Backend:
     rig = SimRig(spec)
-    return Backend("sim", SimAnalogOutput(rig), SimAnalogInput(rig), ManualAmplifier(spec.amplifier_gain_a_per_v),
+    return Backend("sim", SimAnalogOutput(rig), SimAnalogInput(rig),
+                   ManualAmplifier(spec.amplifier_gain_a_per_v, set_enable_line=rig.set_amplifier),
                    description="simulated 1:24.5 rig (digital twin)" + (", real-time" if spec.realtime else ""),
-                   extras={"rig": rig})
+                   extras={"rig": rig, "recorder_io_hook": rig.faults.disk_hook(), "realtime": spec.realtime})
