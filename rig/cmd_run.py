@@ -80,6 +80,13 @@ def with_faults(cfg, fault_args: list[str]):
     return dataclasses.replace(cfg, backend_options=options)
 
 
+def launched_as_cli() -> bool:
+    """True when this process is the ``rig`` command itself (``python -m rig`` or the console script)."""
+    main = sys.modules.get("__main__")
+    spec = getattr(main, "__spec__", None)
+    return getattr(spec, "name", "") == "rig.__main__" or Path(sys.argv[0]).name == "rig"
+
+
 def default_out() -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("rig-output") / f"session-{stamp}.h5"
@@ -109,9 +116,11 @@ def run(args) -> int:
         recorder = getattr(result, "recorder", None)
         if recorder is not None and recorder.close_error:
             print(f"session file: {recorder.close_error} (status in {out.name}.status.txt)", file=sys.stderr)
-        if recorder is not None and recorder.poisoned:
-            # libhdf5 cannot close a file after a failed write and may crash doing so at exit:
-            # everything is flushed and the drive is off, so leave without touching it again.
+        if launched_as_cli():
+            # The drive is off, the amplifier disabled and the file closed: leave at once (an
+            # interrupted session exits within a second; the interpreter's teardown of scipy takes
+            # ~0.25 s). After a failed write this is required: libhdf5 cannot close such a file
+            # and may crash trying to at exit.
             import os
 
             sys.stdout.flush()

@@ -2,7 +2,8 @@
 
 Crash safety follows the SWMR recipe: the file is created with ``libver="latest"``,
 every dataset and attribute is created, SWMR is switched on, then every block is
-written by resize + write + flush. A reader can open the file while it is written
+written by resize + write + flush (every chunk carries a Fletcher-32 checksum, so corrupt
+data is detected on reading). A reader can open the file while it is written
 (``h5py.File(path, "r", libver="latest", swmr=True)``); after a crash it holds every
 flushed block and ``status = "recording"``. :meth:`SessionRecorder.close` leaves SWMR
 mode and writes the final ``status`` and ``abort_reason``.
@@ -118,17 +119,20 @@ class SessionRecorder:
             f.attrs[key] = value if not isinstance(value, dict) else json.dumps(value)
         n_ai = len(ai_meta["names"])
         chunk = max(1, int(chunk_samples))
-        self.ai = f.create_dataset("ai", (0, n_ai), maxshape=(None, n_ai), dtype="f4", chunks=(chunk, n_ai))
+        self.ai = f.create_dataset("ai", (0, n_ai), maxshape=(None, n_ai), dtype="f4", chunks=(chunk, n_ai),
+                                   fletcher32=True)
         for key, value in ai_meta.items():
             self.ai.attrs[key] = value
         self.ao = f.create_dataset("ao", (0, len(ao_names)), maxshape=(None, len(ao_names)), dtype="f4",
-                                   chunks=(chunk, len(ao_names)))
+                                   chunks=(chunk, len(ao_names)), fletcher32=True)
         self.ao.attrs["names"] = ao_names
         self.ao.attrs["units"] = ["V"] * len(ao_names)
-        self.exc = f.create_dataset("excitation", (0, 2), maxshape=(None, 2), dtype="f8", chunks=(chunk, 2))
+        self.exc = f.create_dataset("excitation", (0, 2), maxshape=(None, 2), dtype="f8", chunks=(chunk, 2),
+                                        fletcher32=True)
         self.exc.attrs["names"] = ["front", "rear"]
         self.exc.attrs["units"] = ["m", "m"]
-        self.events = f.create_dataset("events", (0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(64,))
+        self.events = f.create_dataset("events", (0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(64,),
+                                           fletcher32=True)
         f.flush()
         f.swmr_mode = True
 

@@ -92,13 +92,15 @@ class StuckDetector:
 
     A live accelerometer behind a converter always moves by at least one code (noise, drive);
     an exactly constant reading over the window means a stuck sensor or a dead conditioner,
-    and the abort limits on that channel are blind. Arm it only while the drive is on."""
+    and the abort limits on that channel are blind. Arm it only while the drive is on. A channel
+    that has never changed (nothing connected, or no response at all) is not flagged."""
 
     def __init__(self, names: list[str], window_samples: int):
         self.names = list(names)
         self.window = max(2, int(window_samples))
         self._value = np.full(len(names), np.nan)
         self._since = np.zeros(len(names), dtype=np.int64)
+        self._moved = np.zeros(len(names), dtype=bool)
 
     def update(self, volts: np.ndarray, armed: bool) -> list[tuple[str, str]]:
         volts = np.asarray(volts, dtype=float)
@@ -106,13 +108,14 @@ class StuckDetector:
         for i in range(volts.shape[1]):
             col = volts[:, i]
             const = bool(np.all(col == col[0]))
+            self._moved[i] |= (not const) or (not np.isnan(self._value[i]) and col[0] != self._value[i])
             if const and col[0] == self._value[i]:
                 self._since[i] += len(col)
             elif const:
                 self._value[i], self._since[i] = col[0], len(col)
             else:
                 self._value[i], self._since[i] = col[-1], int(np.argmax(col[::-1] != col[-1]))
-            if armed and self._since[i] >= self.window:
+            if armed and self._moved[i] and self._since[i] >= self.window:
                 found.append(("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for "
                                         f"{self._since[i]} samples"))
         return found

@@ -38,6 +38,7 @@ from rig.recorder import DiskFullError, RecorderError, SessionRecorder
 from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_block
 
 IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
+ZERO_TAIL_SAMPLES = 50
 
 
 class State(str, enum.Enum):
@@ -99,7 +100,7 @@ class SessionRunner:
     def __init__(self, backend: Backend, recorder: SessionRecorder, excitation, n_samples: int,
                  sample_rate_hz: float, block_size: int, ramp_s: float, ramp_down_max_s: float,
                  limits: list[ChannelLimit], live_bus: LiveBus | None = None, queue_blocks: int = 64,
-                 realtime: bool | None = None, lead_blocks: int = 2, rms_window_s: float = 1.0,
+                 realtime: bool | None = None, lead_blocks: int = 3, rms_window_s: float = 1.0,
                  stuck_window_s: float = 0.5, queue_wait_s: float = 0.05):
         self.backend, self.recorder, self.excitation = backend, recorder, excitation
         self.n_samples, self.fs, self.block = int(n_samples), float(sample_rate_hz), int(block_size)
@@ -129,8 +130,11 @@ class SessionRunner:
         self._events_lock = threading.Lock()
         self._record_data = True  # False after a dropped block: the file ends where it is contiguous
         self._input_done = False
+        self._threads_done = threading.Event()
+        self._output_done = False
         self._amp_off = False
         self._ramp_end: int | None = None
+        self._abort_logged = False
         self.rms = RmsWindow(int(round(rms_window_s * self.fs)))
         self.stuck = StuckDetector([lim.name for lim in limits], int(round(stuck_window_s * self.fs)))
         self.events: list[tuple[float, str, str]] = []
@@ -171,6 +175,13 @@ class SessionRunner:
         except Exception as exc:  # noqa: BLE001 - disable must never stop the shutdown
             self._event(self.acquired, "amplifier", f"disable failed: {exc}")
 
+    def _log_abort(self) -> None:
+        with self._abort_lock:
+            if self._abort_logged:
+                return
+            self._abort_logged = True
+        self._event(self._abort_sample, "abort", f"{self._abort_kind}: {self._abort_reason}")
+
     def _event(self, sample: int, kind: str, detail: str = "") -> None:
         ev = (sample / self.fs, kind, detail)
         with self._events_lock:
@@ -198,13 +209,14 @@ class SessionRunner:
     # -- threads --------------------------------------------------------------------------
     def _start_abort_ramp(self, pos: int) -> int:
         """Ramp from ``pos`` so the drive is zero ``ramp_down_max_s`` after the request; returns the end."""
-        queued = max(0, pos - self._abort_sample)  # still played at the old level
-        n = self.ramp_down_samples - queued - self.block  # one block of slack for the read in progress
-        n = max(n, min(self.block, self.ramp_down_samples) // 2, 1)
+        queued = max(0, pos - self._abort_sample)  # played at the old level after the request, at most
+        n = self.ramp_down_samples - queued
+        n = max(n, min(self.block, self.ramp_down_samples) // 2, 2)
+        tail = min(ZERO_TAIL_SAMPLES, n // 4)  # a few exact zeros after the ramp: the D/A settles at 0 V
         with self._level_lock:
-            self.level.set(0.0, pos, n)
+            self.level.set(0.0, pos, n - tail)
         self._set_state(State.RAMP_DOWN, pos, f"abort ramp-down over {n} samples ({n / self.fs:g} s)")
-        self._event(self._abort_sample, "abort", f"{self._abort_kind}: {self._abort_reason}")
+        self._log_abort()
         return min(self.n_samples, pos + n)
 
     def _output_loop(self) -> None:
@@ -217,6 +229,7 @@ class SessionRunner:
                         self._progress.wait(0.2)
                 if self.aborting and self._ramp_end is None:
                     if self._abort_kind in IMMEDIATE_OFF_KINDS:
+                        self._log_abort()
                         break
                     end = self._ramp_end = self._start_abort_ramp(pos)
                     if pos >= end:
@@ -246,6 +259,9 @@ class SessionRunner:
         finally:
             with self._progress:
                 self.n_final = pos
+                self._output_done = True
+                if self._input_done:
+                    self._threads_done.set()
                 self._progress.notify_all()
 
     def _input_loop(self) -> None:
@@ -291,6 +307,8 @@ class SessionRunner:
         finally:
             with self._progress:
                 self._input_done = True
+                if self._output_done:
+                    self._threads_done.set()
                 self._progress.notify_all()
 
     def _advance(self, pos: int) -> None:
@@ -392,9 +410,8 @@ class SessionRunner:
                         self._progress.wait(0.2)
                 self.backend.ai.start()
                 in_thread.start()
-                while out_thread.is_alive() or in_thread.is_alive():
-                    out_thread.join(0.05)
-                    in_thread.join(0.05)
+                while not self._threads_done.wait(0.05):  # short waits: signal handlers run in between
+                    pass
         except DaqError as exc:
             self.request_abort(f"start: {exc}", exc.kind)
         except Exception as exc:  # noqa: BLE001
@@ -416,6 +433,8 @@ class SessionRunner:
                 self.backend.ai.stop()
             except Exception:  # noqa: BLE001
                 pass
+            if self.aborting:
+                self._log_abort()  # also when the abort came after the last block was written
             end = min(self.n_final if self.n_final is not None else self.written, self.acquired)
             status = "aborted" if self.aborting else "completed"
             self._event(max(self.written, self.acquired), "stop",

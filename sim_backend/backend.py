@@ -138,9 +138,22 @@ class SimRig:
                 self.cond.wait(remaining)
             if self.lost:
                 raise DeviceLostError("simulated rig: device lost (USB disconnected)")
+            self._check_dry()
             self.fifo.append(volts.copy())
             self.fifo_samples += len(volts)
             self.cond.notify_all()
+
+    def _check_dry(self) -> None:
+        """Real time: the D/A plays by the wall clock; if it has run past everything written, the
+        buffer ran dry (an underrun, reported by the next write). The stream then re-arms."""
+        if not (self.spec.realtime and self.running):
+            return
+        available = self.consumed + self.fifo_samples
+        due = (time.monotonic() - self.t0) * self.fs
+        if due > available + 1:
+            self.t0 = time.monotonic() - available / self.fs
+            raise OutputUnderrunError(f"simulated rig: output buffer ran dry at sample {available} "
+                                      f"({(due - available) / self.fs:.3f} s late)")
 
     def _pop(self, n: int) -> np.ndarray:
         parts, need = [], n
