@@ -35,21 +35,39 @@ class PreparedSession:
     live_bus: LiveBus
 
 
+MAX_SESSION_S = 48 * 3600.0  # one file per session; longer measurements are split into sessions
+MAX_SESSION_SAMPLES = 400_000_000  # 48 h at ~2.3 kHz: the drive check streams the whole plan once
+
+
 def prepare(cfg: Config, out: str | Path, realtime: bool = False) -> PreparedSession:
     """Build and check everything; raises ConfigError (exit 2) before anything is written."""
+    s = cfg.session
+    if s.duration_s > MAX_SESSION_S:
+        raise ConfigError(f"{cfg.session_file}: [session] duration_s = {s.duration_s!r}: longer than the "
+                          f"{MAX_SESSION_S / 3600:g} h limit of one session; split it into several sessions")
+    if not s.duration_s * s.sample_rate_hz <= MAX_SESSION_SAMPLES:
+        raise ConfigError(f"{cfg.session_file}: [session] sample_rate_hz = {s.sample_rate_hz!r}: "
+                          f"{s.duration_s * s.sample_rate_hz:.3g} samples is more than the "
+                          f"{MAX_SESSION_SAMPLES:.3g} of one session")
     try:
         model = scale_model(cfg)
     except ValueError as exc:
         raise ConfigError(f"{cfg.rig_file}: [model] {exc}") from None
-    spec = excitation_spec(cfg, model)
     try:
+        spec = excitation_spec(cfg, model)
         excitation = Excitation(spec)
-    except ValueError as exc:
+    except (ValueError, ArithmeticError) as exc:
         raise ConfigError(f"{cfg.session_file}: [excitation] {exc}") from None
     try:
         peaks = check_drive_limits(cfg, excitation)
     except DriveLimitError as exc:
         raise ConfigError(f"{cfg.session_file}: {exc}") from None
+    except (ValueError, ArithmeticError, MemoryError) as exc:  # e.g. a speed so low the bogie delay overflows
+        raise ConfigError(f"{cfg.session_file}: [excitation] cannot synthesise this drive "
+                          f"({type(exc).__name__}: {exc}); check speed_kmh and the wavelength band") from None
+    options = cfg.backend_options.get(cfg.rig.backend, {})
+    if not isinstance(options, dict):
+        raise ConfigError(f"{cfg.rig_file}: [backend.{cfg.rig.backend}] must be a table, not {options!r}")
     bspec = backend_spec(cfg, realtime=realtime)
     attrs = file_attributes(cfg, spec, model, peaks)
     return PreparedSession(cfg, Path(out), bspec, excitation, attrs, model, LiveBus())
@@ -62,8 +80,8 @@ def open_prepared_backend(prepared: PreparedSession):
         raise ConfigError(f"{prepared.cfg.rig_file}: [rig] backend: {exc}") from None
     except DaqError as exc:
         raise ConfigError(f"backend {prepared.spec.name!r}: {exc}") from None
-    except ValueError as exc:
-        raise ConfigError(f"{prepared.cfg.rig_file}: {exc}") from None
+    except (ValueError, TypeError, ArithmeticError) as exc:  # backend options of the wrong type or size
+        raise ConfigError(f"{prepared.cfg.rig_file}: [backend.{prepared.spec.name}] {exc}") from None
 
 
 def _progress_printer(runner: SessionRunner, total: int, fs: float, stop: threading.Event) -> None:

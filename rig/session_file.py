@@ -6,6 +6,8 @@ naming the file and what is wrong (the CLI turns it into exit status 2).
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +19,28 @@ from rig.recorder import FORMAT, read_status
 REQUIRED_ROOT = ("format", "format_version", "status", "sample_rate_hz", "scale_factor", "speed_kmh_full_scale",
                  "track_class", "seed", "config_toml", "backend")
 REQUIRED_AI = ("names", "units", "sensitivity_v_per_unit", "locations")
+NUMERIC_ROOT = ("sample_rate_hz", "scale_factor", "speed_kmh_full_scale", "track_class", "seed")
+PROBE_TIMEOUT_S = 10.0
+# Walks every object and attribute of the file in a child process: libhdf5 can loop forever or
+# crash on corrupt metadata, which no exception handler in this process could catch.
+_PROBE = """
+import sys, h5py
+try:
+    f = h5py.File(sys.argv[1], "r")
+except Exception as exc:
+    if "already open for write" not in str(exc):
+        raise
+    f = h5py.File(sys.argv[1], "r", libver="latest", swmr=True)
+def walk(obj):
+    for k in obj.attrs.keys():
+        obj.attrs[k]
+    if isinstance(obj, h5py.Group):
+        for k in obj.keys():
+            walk(obj[k])
+    elif obj.shape and obj.shape[0]:
+        obj[:1]; obj[-1:]
+walk(f)
+"""
 
 
 class SessionFileError(ValueError):
@@ -55,7 +79,11 @@ class SessionFile:
         """Samples of one channel in engineering units (volts / sensitivity), shape (n,)."""
         i = self.channel_index(name)
         stop = self.n_samples if stop is None else stop
-        return np.asarray(self.h5["ai"][start:stop, i], dtype=float) / self.sensitivity[i]
+        try:
+            raw = self.h5["ai"][start:stop, i]
+        except (OSError, RuntimeError, ValueError) as exc:  # a chunk fails its Fletcher-32 checksum, ...
+            raise SessionFileError(f"{self.path}: corrupt data in /ai ({str(exc).splitlines()[0][:120]})") from None
+        return np.asarray(raw, dtype=float) / self.sensitivity[i]
 
     def json_attr(self, key: str, default=None):
         raw = self.attrs.get(key)
@@ -89,12 +117,15 @@ def open_session(path: str | Path) -> SessionFile:
         raise SessionFileError(f"{p}: file not found")
     if p.is_dir():
         raise SessionFileError(f"{p}: is a directory, not a session file")
-    try:
-        h5 = h5py.File(p, "r", libver="latest", swmr=True)
-    except OSError:
-        try:
-            h5 = h5py.File(p, "r")
-        except OSError as exc:
+    _probe(p)
+    try:  # a closed file first: a SWMR reader retries failed metadata checksums for a long time
+        h5 = h5py.File(p, "r")
+    except (OSError, RuntimeError, ValueError) as first:
+        if not _open_for_write(first):
+            raise SessionFileError(f"{p}: not a readable HDF5 file ({str(first).splitlines()[0][:120]})") from None
+        try:  # being written, or left open by a crash
+            h5 = h5py.File(p, "r", libver="latest", swmr=True)
+        except (OSError, RuntimeError, ValueError) as exc:
             raise SessionFileError(f"{p}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]})") from None
     try:
         return _validate(p, h5)
@@ -104,6 +135,43 @@ def open_session(path: str | Path) -> SessionFile:
     except Exception as exc:  # noqa: BLE001 - corrupt internals surface as many exception types
         h5.close()
         raise SessionFileError(f"{p}: corrupt session file ({type(exc).__name__}: {str(exc)[:120]})") from None
+
+
+def _open_for_write(exc: Exception) -> bool:
+    """The error of a plain open of a file that a writer holds (SWMR) or left open (crash)."""
+    return "already open for write" in str(exc)
+
+
+def _probe(p: Path) -> None:
+    """Raise SessionFileError if libhdf5 hangs or crashes walking the file (a Python error in the
+    child is left to the checks in this process, which give the precise message)."""
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE, str(p)], capture_output=True, timeout=PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise SessionFileError(f"{p}: corrupt session file (the HDF5 library hangs reading it)") from None
+    except OSError:
+        return  # no child process possible here: read it in-process
+    if res.returncode < 0:
+        raise SessionFileError(f"{p}: corrupt session file (the HDF5 library crashed reading it, "
+                               f"signal {-res.returncode})")
+
+
+def _check_storage(p: Path, ds: h5py.Dataset) -> None:
+    """The shape must be backed by stored data: a corrupt shape (2**40 rows) would otherwise be
+    read as fill values until memory runs out. One chunk of slack for a file being written."""
+    if ds.ndim == 0:
+        raise SessionFileError(f"{p}: /{ds.name.lstrip('/')} is a scalar, not a time series")
+    if ds.chunks is not None:
+        per_chunk_rows = ds.chunks[0]
+        chunks_per_row = int(np.prod([-(-s // c) for s, c in zip(ds.shape[1:], ds.chunks[1:])]))
+        needed = -(-ds.shape[0] // per_chunk_rows) * chunks_per_row
+        stored = ds.id.get_num_chunks()
+        ok = needed <= stored + chunks_per_row
+    else:
+        ok = ds.id.get_storage_size() >= ds.size * ds.dtype.itemsize
+    if not ok:
+        raise SessionFileError(f"{p}: corrupt session file (/{ds.name.lstrip('/')} claims shape {ds.shape} "
+                               f"but holds less data)")
 
 
 def _validate(p: Path, h5: h5py.File) -> SessionFile:
@@ -130,8 +198,15 @@ def _validate(p: Path, h5: h5py.File) -> SessionFile:
         raise SessionFileError(f"{p}: /ai channel attributes do not match its {ai.shape[1]} columns")
     if np.any(~np.isfinite(sens)) or np.any(sens <= 0):
         raise SessionFileError(f"{p}: /ai sensitivity_v_per_unit must be positive")
+    for key in NUMERIC_ROOT:
+        value = attrs[key]
+        if isinstance(value, (str, bytes)) or np.ndim(value) != 0 or not np.isreal(value) \
+                or not np.isfinite(float(value)):
+            raise SessionFileError(f"{p}: root attribute {key!r} must be a finite number, not {value!r}"[:200])
     fs = float(attrs["sample_rate_hz"])
     if not np.isfinite(fs) or fs <= 0:
         raise SessionFileError(f"{p}: sample_rate_hz must be positive")
+    for name in ("ai", "ao", "excitation"):
+        _check_storage(p, h5[name])
     n = int(min(ai.shape[0], h5["ao"].shape[0], h5["excitation"].shape[0]))
     return SessionFile(p, h5, read_status(h5), attrs, names, units, sens, locations, n)
