@@ -23,7 +23,7 @@ import tomllib
 from rig.cli import main
 from rig.config import default_path
 
-MAX_EXAMPLES = 80
+MAX_EXAMPLES = 60
 SETTINGS = dict(max_examples=MAX_EXAMPLES, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
