@@ -51,6 +51,7 @@ class BmcmAnalogInput(AnalogInput):
         self._scanning = False
         self._closed = False
         self.scan_result: int | None = None
+        self._scan_stopped = False
         self.runs_read = 0
 
     # --- configuration -----------------------------------------------------------------
@@ -112,7 +113,7 @@ class BmcmAnalogInput(AnalogInput):
         with self._cond:
             self._blocks.clear()
             self._buffered, self._error, self._stop_requested = 0, None, False
-        self.scan_result, self.runs_read = None, 0
+        self.scan_result, self.runs_read, self._scan_stopped = None, 0, False
         check("ad_start_scan", self.lib.ad_start_scan(self.device.handle, ctypes.byref(sd), len(chav), chav))
         self._scanning = True
         self._thread = threading.Thread(target=self._reader, name="bmcm-scan", daemon=True)
@@ -173,6 +174,10 @@ class BmcmAnalogInput(AnalogInput):
         return np.concatenate(parts) if parts else np.zeros((0, len(self.channels)))
 
     def _stop_scan(self) -> int:
+        """``ad_stop_scan`` once per scan; its result (0 or the error that aborted the scan) is kept."""
+        if self._scan_stopped:
+            return self.scan_result or 0
+        self._scan_stopped = True
         result = ctypes.c_int32(0)
         rc = self.lib.ad_stop_scan(self.device.handle, ctypes.byref(result))
         self.scan_result = int(result.value) if rc == 0 else int(rc)
