@@ -1,0 +1,87 @@
+"""``create(spec)`` for NI-DAQmx hardware (registry name ``"nidaqmx"``).
+
+Options (``[backend.nidaqmx]``): ``device`` ("Dev1"), ``ai_buffer_s`` (2), ``ao_buffer_s`` (1),
+``prefill_blocks`` (2), ``write_timeout_s`` (10), ``enable_line`` (a digital output line such
+as "Dev1/port0/line0" driving the amplifier-enable relay; none by default), ``amplifier``
+(serial amplifier table, see :mod:`drivers.bmcm.backend`), ``api_module`` (the module that
+provides the nidaqmx API; "nidaqmx", or a stand-in for tests).
+"""
+from __future__ import annotations
+
+import atexit
+import importlib
+import weakref
+
+from drivers.interfaces import Backend, BackendSpec, DriverNotInstalledError
+from drivers.ni.errors import NOT_INSTALLED, ni_call
+from drivers.ni.streams import NiAnalogInput, NiAnalogOutput, _Clock
+
+KNOWN_OPTIONS = {"device", "ai_buffer_s", "ao_buffer_s", "prefill_blocks", "write_timeout_s", "enable_line",
+                 "amplifier", "api_module"}
+
+
+def load_api(name: str = "nidaqmx"):
+    """The nidaqmx API module with its ``constants``, ``errors``, ``stream_readers``,
+    ``stream_writers`` and ``system`` parts."""
+    try:
+        mod = importlib.import_module(name)
+        for part in ("constants", "errors", "stream_readers", "stream_writers", "system"):
+            if not hasattr(mod, part):
+                importlib.import_module(f"{name}.{part}")
+    except ImportError as exc:
+        raise DriverNotInstalledError(f"{NOT_INSTALLED}: Python package {name!r} missing ({exc}); "
+                                      "pip install nidaqmx") from None
+    return mod
+
+
+class DigitalLine:
+    """One on-demand digital output line (the amplifier-enable relay)."""
+
+    def __init__(self, api, line: str):
+        self.api, self.line = api, line
+
+    def __call__(self, on: bool) -> None:
+        with ni_call(f"write {self.line}", self.api):
+            task = self.api.Task()
+            try:
+                task.do_channels.add_do_chan(self.line)
+                task.write(bool(on), auto_start=True)
+            finally:
+                task.close()
+
+
+def _close_at_exit(ref) -> None:
+    backend = ref()
+    if backend is not None:
+        backend.close()
+
+
+def create(spec: BackendSpec) -> Backend:
+    from drivers.bmcm.backend import make_amplifier
+
+    opts = dict(spec.options)
+    unknown = set(opts) - KNOWN_OPTIONS
+    if unknown:
+        raise ValueError(f"[backend.nidaqmx] unknown option(s) {sorted(unknown)} (known: {sorted(KNOWN_OPTIONS)})")
+    api = load_api(opts.get("api_module", "nidaqmx"))
+    device = str(opts.get("device", "Dev1"))
+    clock = _Clock()
+    ai = NiAnalogInput(api, device, clock, buffer_s=float(opts.get("ai_buffer_s", 2.0)))
+    ao = NiAnalogOutput(api, device, clock, buffer_s=float(opts.get("ao_buffer_s", 1.0)),
+                        prefill_blocks=int(opts.get("prefill_blocks", 2)),
+                        write_timeout_s=float(opts.get("write_timeout_s", 10.0)))
+    try:
+        ai.configure(spec.sample_rate_hz, spec.ai_channels)
+        ao.configure(spec.sample_rate_hz, spec.ao_channels)
+        line = DigitalLine(api, opts["enable_line"]) if opts.get("enable_line") else None
+        if line is not None:
+            line(False)
+        amplifier = make_amplifier(spec, line)
+    except BaseException:
+        ao.close()
+        ai.close()
+        raise
+    backend = Backend(name="nidaqmx", ao=ao, ai=ai, amplifier=amplifier, description=f"NI-DAQmx {device}",
+                      extras={"api_module": api.__name__})
+    atexit.register(_close_at_exit, weakref.ref(backend))
+    return backend
