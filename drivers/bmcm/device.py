@@ -91,6 +91,10 @@ class BmcmDevice:
         if not 0 <= bit < libad.N_DIO2_BITS:
             raise ValueError(f"DIO2 has bits 0..{libad.N_DIO2_BITS - 1}, not {bit}")
         with self._dio_lock:
+            if self.closed:
+                if on:
+                    raise libad.LibadError(f"ad_discrete_out(DIO2 bit {bit}) after ad_close", 9)
+                return  # close cleared every DIO2 bit
             mask = (self._dio2_mask | (1 << bit)) if on else (self._dio2_mask & ~(1 << bit))
             check(f"ad_discrete_out(DIO2, 0x{mask:x})",
                   self.lib.ad_discrete_out(self.handle, AD_CHA_TYPE_DIGITAL_IO | 2, 0, mask))
@@ -99,7 +103,13 @@ class BmcmDevice:
     def close(self) -> None:
         if self.closed:
             return
-        self.closed = True
+        with self._dio_lock:
+            self.closed = True
+            try:  # outputs of the card may outlive the handle: leave the enable line low
+                if self._dio2_mask:
+                    self.lib.ad_discrete_out(self.handle, AD_CHA_TYPE_DIGITAL_IO | 2, 0, 0)
+            except Exception:  # noqa: BLE001
+                pass
         try:
             self.lib.ad_close(self.handle)
         except Exception:  # noqa: BLE001 - close never raises

@@ -147,10 +147,13 @@ def test_loopback_records_the_software_timed_output(libad4_path, standin):
     x = np.concatenate(got)
     loop = x[:, [3, 1]]                              # loop_front, loop_rear
     # the output started when the first sample was queued, the scan a moment later
-    lags = range(-40, 40)
-    err = [np.mean(np.abs(loop[100:n - 200] - drive[100 - k:n - 200 - k]) < 0.02) for k in lags]
-    best = int(np.argmax(err))
-    assert err[best] > 0.9, f"only {err[best]:.1%} of loopback samples match the drive at the best lag"
+    from test_conformance import timing_match
+
+    slack = 2 + int(np.ceil(report["jitter_max_s"] * FS))
+    assert slack < 0.05 * FS, report
+    for k in range(2):
+        best = max(timing_match(loop[:n, k], drive[:, k], lag, slack) for lag in range(-60, 61))
+        assert best > 0.99, f"only {best:.1%} of loopback samples match the drive apart from the timing {report}"
     assert report["achieved_rate_hz"] == pytest.approx(FS, rel=0.15)
     assert report["updates"] + report["missed_updates"] >= 0.95 * n
     assert 0 <= report["jitter_rms_s"] < 1e-3
