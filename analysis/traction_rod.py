@@ -1,0 +1,154 @@
+"""The nonlinear traction rod of Table 1 and its Gaussian equivalent stiffness.
+
+Reading A (default, PHYSICS.md): rod force ``f(delta) = k1 d + k2 d|d| + k3 d^3 + k4 d^3|d|
++ ... + k9 d^9`` (N, ``d`` in m) -- the linear term plus eq (44); eq (5) is then its secant
+stiffness with the printed factor 2 dropped. Reading B takes eq (5) literally as the secant,
+``f = d k_NL(d)``, i.e. twice reading A.
+
+The fit is valid for ``|d| <= DEFLECTION_LIMIT_M`` (4.5 mm; its tangent turns negative at
+4.83 mm). For a Gaussian deflection of rms ``sigma`` the equivalent (statistically
+linearised) stiffness is ``E[f'(d)]`` (eq 42), closed form in :func:`equivalent_stiffness`;
+it peaks at ~4.33e6 N/m near sigma = 1.5 mm and turns negative beyond ~1.96 mm, where the
+Gaussian average reaches the fit's diverging tails. ``SIGMA_LIMIT_M`` guards it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import factorial, gamma, pi, sqrt
+
+import numpy as np
+
+#: Table 1 coefficients k1..k9; units N/m^n
+TABLE_1 = (2.77e4, 0.0, 1.856e12, 13.56, -2.128e17, -9.858e5, 9.917e21, 2.194e10, -1.622e26)
+#: deflection beyond which the polynomial fit is not trusted (m)
+DEFLECTION_LIMIT_M = 4.5e-3
+#: rms deflection beyond which the Gaussian equivalent stiffness is not trusted (m): 3 sigma = 4.5 mm
+SIGMA_LIMIT_M = 1.5e-3
+READING_FACTOR = {"A": 1.0, "B": 2.0}
+
+
+class RodRangeError(ValueError):
+    """The rod deflection left the range in which Table 1's fit is valid."""
+
+
+def _factor(reading: str) -> float:
+    try:
+        return READING_FACTOR[reading]
+    except KeyError:
+        raise ValueError(f"traction-rod reading must be 'A' or 'B', not {reading!r}") from None
+
+
+# f(d) = P_odd(d) + |d| P_even(d): polynomial coefficients (highest power first) for np.polyval
+_ODD = np.zeros(10)
+_EVEN = np.zeros(9)
+for _n, _k in enumerate(TABLE_1, start=1):
+    if _n % 2:
+        _ODD[9 - _n] = _k  # k d^n
+    else:
+        _EVEN[9 - (_n - 1) - 1] = _k  # k d^(n-1) |d|
+_ODD_D = np.polyder(_ODD)
+_EVEN_D = np.polyder(_EVEN)
+
+
+def rod_force(delta_m: np.ndarray, reading: str = "A", scale: float = 1.0) -> np.ndarray:
+    """Rod force (N) for deflection ``delta_m`` (m), any shape; the polynomial itself, unguarded."""
+    d = np.asarray(delta_m, dtype=float)
+    return scale * _factor(reading) * (np.polyval(_ODD, d) + np.abs(d) * np.polyval(_EVEN, d))
+
+
+def rod_tangent(delta_m: np.ndarray, reading: str = "A", scale: float = 1.0) -> np.ndarray:
+    """Tangent stiffness df/dd (N/m), any shape."""
+    d = np.asarray(delta_m, dtype=float)
+    a = np.abs(d)
+    return scale * _factor(reading) * (np.polyval(_ODD_D, d) + np.sign(d) * np.polyval(_EVEN, d)
+                                       + a * np.polyval(_EVEN_D, d))
+
+
+def guarded_rod_force(delta_m: np.ndarray, reading: str = "A", scale: float = 1.0,
+                      limit_m: float = DEFLECTION_LIMIT_M) -> np.ndarray:
+    """Rod force continued linearly (with the tangent at the limit) beyond ``|d| > limit_m``.
+
+    Used by the time integration so that a rare excursion cannot run into the fit's
+    negative-stiffness tails; callers count the excursions.
+    """
+    d = np.asarray(delta_m, dtype=float)
+    if np.all(np.abs(d) <= limit_m):
+        return rod_force(d, reading, scale)
+    inside = np.clip(d, -limit_m, limit_m)
+    return rod_force(inside, reading, scale) + rod_tangent(inside, reading, scale) * (d - inside)
+
+
+def _abs_moment(p: int, sigma: float) -> float:
+    """E|d|^p for a zero-mean Gaussian of rms sigma."""
+    return sigma**p * 2 ** (p / 2) * gamma((p + 1) / 2) / sqrt(pi)
+
+
+def equivalent_stiffness(sigma_m: float, reading: str = "A", scale: float = 1.0,
+                         guard: str = "raise") -> float:
+    """``E[f'(d)]`` for zero-mean Gaussian ``d`` with rms ``sigma_m`` (N/m).
+
+    Closed form: ``k1 + 3k3 s^2 + 15k5 s^4 + 105k7 s^6 + 945k9 s^8 + sqrt(2/pi)(2k2 s + 8k4 s^3
+    + 48k6 s^5 + 384k8 s^7)``. ``guard``: "raise" (RodRangeError beyond SIGMA_LIMIT_M),
+    "clamp" (use SIGMA_LIMIT_M) or "none".
+    """
+    s = float(sigma_m)
+    if s < 0:
+        raise ValueError("rms deflection must be non-negative")
+    if s > SIGMA_LIMIT_M:
+        if guard == "raise":
+            raise RodRangeError(f"rod rms deflection {s * 1e3:.3f} mm exceeds the fit's validity "
+                                f"({SIGMA_LIMIT_M * 1e3:.2f} mm)")
+        if guard == "clamp":
+            s = SIGMA_LIMIT_M
+    total = 0.0
+    for n, k in enumerate(TABLE_1, start=1):
+        if n % 2:  # k d^n -> n k E[d^(n-1)], E[d^(2m)] = (2m-1)!! s^(2m)
+            m = n - 1
+            double_fact = factorial(m) // (2 ** (m // 2) * factorial(m // 2)) if m else 1
+            total += n * k * double_fact * s**m
+        else:  # k d^(n-1)|d| -> n k E[|d|^(n-1)]
+            total += n * k * _abs_moment(n - 1, s)
+    return scale * _factor(reading) * total
+
+
+def secant_stiffness(delta_m: np.ndarray, reading: str = "A", scale: float = 1.0) -> np.ndarray:
+    """f(d)/d (N/m), shape of ``delta_m`` (non-zero deflections)."""
+    d = np.asarray(delta_m, dtype=float)
+    return rod_force(d, reading, scale) / d
+
+
+@dataclass(frozen=True)
+class RodLaw:
+    """One rod's constitutive law: ``kind`` "linear" (``stiffness`` N/m) or "nonlinear"
+    (Table 1 polynomial, ``reading`` A/B, times ``scale``)."""
+
+    kind: str = "linear"
+    stiffness: float = 5.77e6
+    reading: str = "A"
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if self.kind not in ("linear", "nonlinear"):
+            raise ValueError(f"rod law must be 'linear' or 'nonlinear', not {self.kind!r}")
+        _factor(self.reading)
+
+    @property
+    def nonlinear(self) -> bool:
+        return self.kind == "nonlinear"
+
+    def k_eq(self, sigma_m: float, guard: str = "clamp") -> float:
+        """Equivalent stiffness at rms deflection ``sigma_m`` (N/m)."""
+        if not self.nonlinear:
+            return self.stiffness
+        return equivalent_stiffness(sigma_m, self.reading, self.scale, guard)
+
+    def force(self, delta_m: np.ndarray) -> np.ndarray:
+        """Rod force (N), guarded beyond the fit's range for the nonlinear law."""
+        if not self.nonlinear:
+            return self.stiffness * np.asarray(delta_m, dtype=float)
+        return guarded_rod_force(delta_m, self.reading, self.scale)
+
+    def describe(self) -> dict:
+        if self.nonlinear:
+            return {"kind": "nonlinear", "reading": self.reading, "scale": self.scale}
+        return {"kind": "linear", "stiffness_n_per_m": self.stiffness}
