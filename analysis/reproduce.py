@@ -1,0 +1,182 @@
+"""The paper's traction-rod study, reproduced: returns the content of ``reproduction.json``.
+
+Sections: ``assumptions`` (every option), ``grid`` (speed x design variable x station a_w),
+``at_300kmh`` and ``at_250kmh`` (baseline = the grid's value at 5.77e6 N/m, optimum = the
+lowest a_w found by the grid or the seeded differential evolution, improvement from the two),
+``paper`` (the published values, for comparison only), ``nonlinear_rod`` (equivalent
+linearisation of the Table 1 rod: iterations, k_eq and sigma_delta per rod),
+``time_domain_validation``, ``wall_comparison`` (cross-level on), ``sensitivity`` (the open
+choices) and ``curves`` (PSDs for the figures). Nothing here is tuned toward the paper.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import welch
+
+from analysis.equivalent_linearisation import evaluate, nonlinear_law
+from analysis.fullscale_model import STATIONS, FullScaleOptions, cached_model
+from analysis.optimise import BASELINE_VALUE, Study, headline, optimise, sweep, value_grid
+from analysis.parameters import FULL_SCALE
+from analysis.time_domain import simulate
+
+PAPER = {"speed_kmh": 300, "station": "centre", "kt_baseline": 5.77e6, "a_w_baseline": 0.7166,
+         "kt_optimal": 3.65e7, "a_w_optimal": 0.4207, "improvement_pct": 41.0,
+         "at_250kmh": "ride index worsens with the optimised rod",
+         "quantity": "ride quality index, read as a_w in m/s^2 (not 6 a_w)"}
+
+#: one-option departures from the defaults for the sensitivity study
+SENSITIVITY = {
+    "yaw_parallel": {"yaw_damper": "parallel"},
+    "yaw_none": {"yaw_damper": "none"},
+    "yaw_two_per_bogie": {"yaw_dampers_per_bogie": 2},
+    "fra_k_1": {"fra_k": 1.0},
+    "weighting_en12299": {"weighting_variant": "en12299"},
+    "bending_modes_1": {"n_bending_modes": 1},
+    "bending_modes_3": {"n_bending_modes": 3},
+    "no_torsion": {"n_torsion_modes": 0},
+    "cross_level": {"cross_level": True},
+    "curve_scale_reading_A": {"design_variable": "curve_scale", "rod_reading": "A"},
+    "curve_scale_reading_B": {"design_variable": "curve_scale", "rod_reading": "B"},
+    "yaw_none_curve_scale_A": {"yaw_damper": "none", "design_variable": "curve_scale"},
+}
+
+
+@dataclass(frozen=True)
+class Plan:
+    speeds_kmh: tuple[float, ...]
+    n_values: int
+    de_maxiter: int
+    de_popsize: int
+    td_duration_s: float
+    td_warmup_s: float
+    sensitivity: tuple[str, ...]
+
+
+FULL_PLAN = Plan(tuple(float(v) for v in range(200, 361, 10)), 46, 40, 12, 32.768, 10.0, tuple(SENSITIVITY))
+QUICK_PLAN = Plan((200.0, 250.0, 300.0, 360.0), 19, 15, 8, 8.192, 4.0,
+                  ("yaw_parallel", "yaw_none", "fra_k_1", "curve_scale_reading_A"))
+
+
+def _at_speed(study: Study, speeds, values, grid, speed, station, seed, plan, progress):
+    i = list(speeds).index(speed)
+    k = study.ol.stations.index(station)
+    de = optimise(study, speed, station, seed=seed, maxiter=plan.de_maxiter, popsize=plan.de_popsize)
+    if progress:
+        progress(f"differential evolution at {speed:.0f} km/h, {station}: {de['nfev']} evaluations")
+    out = headline(study, speed, values, grid[i, :, k], k, de)
+    out["differential_evolution"] = de
+    out["station"] = station
+    return out
+
+
+def _sensitivity(name: str, base: FullScaleOptions, plan: Plan, seed: int) -> dict:
+    options = base.with_(**SENSITIVITY[name])
+    study = Study.build(options, stations=("centre",))
+    values = value_grid(options, plan.n_values)
+    grid = sweep(study, [300.0], values)
+    h = headline(study, 300.0, values, grid[0, :, 0], 0,
+                 optimise(study, 300.0, "centre", seed=seed, maxiter=plan.de_maxiter, popsize=plan.de_popsize))
+    a250 = [study.a_w(h["kt_baseline"], 250.0)["centre"], study.a_w(h["kt_optimal"], 250.0)["centre"]]
+    h["a_w_250kmh_baseline_and_at_300kmh_optimum"] = a250
+    h["changes"] = SENSITIVITY[name]
+    return h
+
+
+def _psd_curves(ev, f_max_hz=40.0) -> dict:
+    keep = ev.frequency_hz <= f_max_hz
+    return {"frequency_hz": ev.frequency_hz[keep][::2].tolist(),
+            **{s: ev.accel_psd[keep][::2, i].tolist() for i, s in enumerate(ev.stations)}}
+
+
+def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+              progress=None) -> dict:
+    """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict."""
+    plan = QUICK_PLAN if quick else FULL_PLAN
+    t0 = time.perf_counter()
+    say = progress or (lambda msg: None)
+    study = Study.build(options)
+    say(f"open loop solved: {len(study.ol.frequency_hz)} frequencies, {len(study.model.dofs)} DOFs")
+    values = value_grid(options, plan.n_values)
+    grid = sweep(study, plan.speeds_kmh, values, progress=say)
+    speeds = list(plan.speeds_kmh)
+    at_300 = _at_speed(study, speeds, values, grid, 300.0, "centre", seed, plan, say)
+    at_300_bogie = _at_speed(study, speeds, values, grid, 300.0, "front_bogie", seed, plan, say)
+    at_250 = {"kt_baseline": at_300["kt_baseline"], "kt_optimal_at_300kmh": at_300["kt_optimal"]}
+    for key, value in (("a_w_baseline", at_300["kt_baseline"]), ("a_w_with_300kmh_optimum", at_300["kt_optimal"])):
+        at_250[key] = study.a_w(value, 250.0)["centre"]
+    at_250["change_pct"] = 100.0 * (at_250["a_w_with_300kmh_optimum"] - at_250["a_w_baseline"]) / at_250["a_w_baseline"]
+    base_value = BASELINE_VALUE[options.design_variable]
+    a_w_vs_speed = {label: {s: [study.a_w(v, sp)[s] for sp in speeds] for s in STATIONS}
+                    for label, v in (("baseline", base_value), ("optimum_300kmh", at_300["kt_optimal"]))}
+
+    # the Table 1 rod, equivalent-linearised, and its time-domain check
+    law = nonlinear_law(options)
+    nl = evaluate(study.ol, study.model, 300.0, law)
+    say(f"equivalent linearisation of the Table 1 rod: {nl.iterations} iterations, "
+        f"k_eq = {nl.k_eq_n_per_m[0]:.3e} / {nl.k_eq_n_per_m[1]:.3e} N/m")
+    td = simulate(study.model, law, 300.0, duration_s=plan.td_duration_s, warmup_s=plan.td_warmup_s, seed=seed)
+    td_aw = td.a_w(options.weighting_variant)
+    say(f"time-domain integration: {plan.td_duration_s + plan.td_warmup_s:.1f} s simulated")
+    f_td, p_td = welch(td.acceleration, fs=td.sample_rate_hz, nperseg=2048, axis=0)
+    td_keep = f_td <= 40.0
+    validation = {
+        "speed_kmh": 300.0, "duration_s": plan.td_duration_s, "warmup_s": plan.td_warmup_s, "seed": seed,
+        "sample_rate_hz": td.sample_rate_hz, "track": "periodic random-phase FRA multisine",
+        "a_w_equivalent_linearisation": nl.a_w, "a_w_time_domain": td_aw,
+        "a_w_difference_pct": {s: 100.0 * (td_aw[s] - nl.a_w[s]) / nl.a_w[s] for s in STATIONS},
+        "sigma_delta_m_equivalent_linearisation": nl.sigma_delta_m, "sigma_delta_m_time_domain": td.sigma_delta(),
+        "N_MVz_time_domain": td.n_mvz(options.weighting_variant) if plan.td_duration_s >= 5 else None,
+        "excursions_beyond_fit": td.excursions,
+    }
+
+    # centreline against the wall needs different rail inputs: cross-level on
+    wall_opts = options.with_(cross_level=True)
+    wall_study = Study.build(wall_opts, stations=("front_bogie", "wall_front_bogie"))
+    wall_grid = sweep(wall_study, [300.0], values)[0]
+    say("wall comparison (cross-level on) done")
+
+    sensitivity = {}
+    for name in plan.sensitivity:
+        sensitivity[name] = _sensitivity(name, options, plan, seed)
+        say(f"sensitivity {name}: improvement {sensitivity[name]['improvement_pct']:.1f} %")
+
+    model = study.model
+    return {
+        "format": "rig-reproduction", "format_version": 1, "quick": quick,
+        "assumptions": {"options": options.as_dict(), "parameters": FULL_SCALE.as_dict(),
+                        "dofs": list(model.dofs), "stations_m": model.describe()["stations_m"],
+                        "bending_mode_frequencies_hz": list(model.mode_frequencies_hz),
+                        "quantity": "a_w, W_b-weighted rms vertical floor acceleration (m/s^2) from the PSD",
+                        "track": f"FRA class {options.track_class}, k = {options.fra_k}, both rails "
+                                 + ("with independent cross-level" if options.cross_level else "identical"),
+                        "plan": {k: list(v) if isinstance(v, tuple) else v for k, v in plan.__dict__.items()}},
+        "grid": {"speeds_kmh": speeds, "design_variable": options.design_variable, "values": values.tolist(),
+                 "stations": list(STATIONS), "a_w": grid.tolist(),
+                 "a_w_layout": "a_w[speed][value][station] in m/s^2"},
+        "at_300kmh": at_300, "at_300kmh_front_bogie": at_300_bogie, "at_250kmh": at_250,
+        "a_w_vs_speed": {"speeds_kmh": speeds, **a_w_vs_speed},
+        "paper": PAPER,
+        "nonlinear_rod": nl.summary(),
+        "time_domain_validation": validation,
+        "wall_comparison": {"speed_kmh": 300.0, "options_changed": {"cross_level": True},
+                            "stations": ["front_bogie", "wall_front_bogie"], "values": values.tolist(),
+                            "a_w": wall_grid.tolist()},
+        "sensitivity": sensitivity,
+        "curves": {"baseline_300": _psd_curves(study.evaluation(base_value, 300.0)),
+                   "optimum_300": _psd_curves(study.evaluation(at_300["kt_optimal"], 300.0)),
+                   "baseline_250": _psd_curves(study.evaluation(base_value, 250.0)),
+                   "optimum_250": _psd_curves(study.evaluation(at_300["kt_optimal"], 250.0)),
+                   "nonlinear_el_300": _psd_curves(nl),
+                   "nonlinear_td_300": {"frequency_hz": f_td[td_keep].tolist(),
+                                        **{s: p_td[td_keep, i].tolist() for i, s in enumerate(STATIONS)}}},
+        "elapsed_s": time.perf_counter() - t0,
+    }
+
+
+def quick_study() -> dict:
+    """The whole ``--quick`` study with default assumptions (benchmark entry)."""
+    return run_study(quick=True)
+

@@ -1,0 +1,74 @@
+"""``rig reproduce [--out DIR] [--quick]``: the paper's traction-rod study.
+
+Writes ``DIR/reproduction.json`` (see :mod:`analysis.reproduce`) and the figures in the
+paper's layout (Fig 7, 9, 10, 11) as PNG; progress lines go to stderr.
+"""
+from __future__ import annotations
+
+NAME = "reproduce"
+HELP = "Reproduce the paper's traction-rod study; writes reproduction.json and figures."
+DEFAULT_OUT = "rig-output/reproduce"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default ./{DEFAULT_OUT})")
+    parser.add_argument("--quick", action="store_true", help="coarse grid, short validation run (< 30 s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the optimiser and the synthesised track")
+    parser.add_argument("--no-figures", action="store_true", help="write reproduction.json only")
+
+
+def prepare_out_dir(out: str):
+    """Create ``out`` (a directory) or raise UsageError naming it."""
+    from pathlib import Path
+
+    from rig.cli import UsageError
+
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create directory ({exc.strerror})") from None
+    return path
+
+
+def write_json(path, data) -> None:
+    """Write JSON atomically (temporary file, then rename): never a half-written file."""
+    import json
+    import os
+
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=1, allow_nan=False)
+    os.replace(tmp, path)
+
+
+def run(args) -> int:
+    import sys
+    import time
+
+    from analysis.reproduce import run_study
+
+    out = prepare_out_dir(args.out)
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        sys.stderr.write(f"[{time.perf_counter() - t0:6.1f} s] {msg}\n")
+        sys.stderr.flush()
+
+    progress(f"reproduce ({'quick' if args.quick else 'full'}) -> {out}")
+    result = run_study(quick=args.quick, seed=args.seed, progress=progress)
+    write_json(out / "reproduction.json", result)
+    progress(f"wrote {out / 'reproduction.json'}")
+    if not args.no_figures:
+        from analysis.reproduce_figures import write_figures
+
+        for p in write_figures(result, out):
+            progress(f"wrote {p}")
+    h, paper = result["at_300kmh"], result["paper"]
+    progress(f"300 km/h, floor centre: a_w {h['a_w_baseline']:.4f} -> {h['a_w_optimal']:.4f} m/s^2 "
+             f"(k_t {h['kt_baseline']:.3g} -> {h['kt_optimal']:.3g}), improvement {h['improvement_pct']:.1f} % "
+             f"[paper: {paper['a_w_baseline']} -> {paper['a_w_optimal']}, {paper['kt_optimal']:.3g} N/m, "
+             f"{paper['improvement_pct']:.0f} %]")
+    return 0
