@@ -1,0 +1,66 @@
+"""`rig reproduce --quick` as a real subprocess: output contract and self-consistency."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _rig(*args, cwd):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, "-m", "rig", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("repro")
+    proc = _rig("reproduce", "--quick", cwd=cwd)
+    return cwd, proc
+
+
+def test_quick_run_writes_json_and_figures_in_default_dir(quick_run):
+    cwd, proc = quick_run
+    assert proc.returncode == 0, proc.stderr
+    out = cwd / "rig-output" / "reproduce"
+    for name in ("reproduction.json", "fig7_psd_300kmh.png", "fig9_ride_index_vs_kt.png",
+                 "fig10_baseline_vs_optimum.png", "fig11_centre_vs_wall.png"):
+        assert (out / name).stat().st_size > 1000
+    assert "sweep 300 km/h" in proc.stderr and "improvement" in proc.stderr
+    assert not list(out.glob("*.tmp"))
+
+
+def test_reproduction_json_is_consistent_with_its_grid(quick_run):
+    cwd, _ = quick_run
+    r = json.loads((cwd / "rig-output" / "reproduce" / "reproduction.json").read_text())
+    assert r["assumptions"]["options"]["yaw_damper"] == "series"
+    assert {"rod_reading", "fra_k", "weighting_variant", "n_bending_modes", "design_variable"} <= set(
+        r["assumptions"]["options"])
+    g = r["grid"]
+    a = np.array(g["a_w"])
+    assert a.shape == (len(g["speeds_kmh"]), len(g["values"]), len(g["stations"]))
+    i, k = g["speeds_kmh"].index(300.0), g["stations"].index("centre")
+    h = r["at_300kmh"]
+    j = int(np.flatnonzero(np.isclose(g["values"], 5.77e6))[0])
+    assert h["kt_baseline"] == pytest.approx(5.77e6)
+    assert h["a_w_baseline"] == a[i, j, k]
+    assert h["a_w_optimal"] <= a[i, :, k].min()
+    assert h["improvement_pct"] == pytest.approx(100 * (h["a_w_baseline"] - h["a_w_optimal"]) / h["a_w_baseline"])
+    assert r["paper"]["a_w_baseline"] == 0.7166 and r["paper"]["improvement_pct"] == 41.0
+    v = r["time_domain_validation"]
+    for s in ("centre", "front_bogie"):
+        assert abs(v["a_w_difference_pct"][s]) < 5
+    assert r["nonlinear_rod"]["converged"] and r["elapsed_s"] < 30
+
+
+def test_out_that_is_a_file_is_bad_input(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    proc = _rig("reproduce", "--quick", "--out", str(f), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "--out" in proc.stderr and "Traceback" not in proc.stderr
