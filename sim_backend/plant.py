@@ -26,15 +26,22 @@ class ZohPlant:
             raise ValueError(f"state matrix is defective or ill-conditioned (cond(V) = {cond:.3g}); "
                              "remove disconnected degrees of freedom first")
         Vinv = np.linalg.inv(V)
-        self.lam = lam
-        self.Bm = Vinv @ Bd  # (n, m) modal input
-        self.Cm = Cd @ V  # (p, n) modal output
+        # Conjugate pairs contribute conjugate terms: keep one of each pair (weight 2) and the
+        # real eigenvalues (weight 1), halving the work. y = Re(sum_i w_i Cm_i z_i).
+        real = np.abs(lam.imag) <= 1e-12 * np.maximum(np.abs(lam), 1e-300)
+        upper = lam.imag > 0
+        if np.count_nonzero(upper) != np.count_nonzero((~real) & (lam.imag < 0)):
+            raise ValueError("eigenvalues of the discrete state matrix are not in conjugate pairs")
+        keep = real | upper
+        weight = np.where(real, 1.0, 2.0)[keep]
+        self.lam = lam[keep]
+        self.Bm = (Vinv @ Bd)[keep]  # (n_kept, m) modal input
+        self.Cm = (Cd @ V)[:, keep] * weight  # (p, n_kept) modal output, pair weight folded in
         self.D = np.asarray(Dd, dtype=float)
         self.Ad, self.Bd, self.Cd = Ad, Bd, Cd
-        self._V = V
-        self.z = np.zeros(lam.size, dtype=complex)  # modal state at the start of the next block
-        self._a = [np.array([1.0, -l]) for l in lam]
-        self._b = np.array([0.0, 1.0])
+        self._V = V[:, keep] * weight
+        self.z = np.zeros(self.lam.size, dtype=complex)  # kept modal states at the start of the next block
+        self._a = [np.array([1.0, -l]) for l in self.lam]
 
     @property
     def state(self) -> np.ndarray:
