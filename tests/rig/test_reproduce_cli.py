@@ -64,3 +64,14 @@ def test_out_that_is_a_file_is_bad_input(tmp_path):
     proc = _rig("reproduce", "--quick", "--out", str(f), cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--out" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_model_full_writes_json_and_rejects_bad_speed(tmp_path):
+    proc = _rig("model", "full", "--speed-kmh", "250", "--out", str(tmp_path / "m"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((tmp_path / "m" / "model.json").read_text())
+    assert m["speed_kmh"] == 250 and m["assumptions"]["options"]["yaw_damper"] == "series"
+    assert m["table1_rod_equivalent_linearisation"]["converged"]
+    assert (tmp_path / "m" / "model_full.png").stat().st_size > 1000
+    bad = _rig("model", "full", "--speed-kmh", "0", "--out", str(tmp_path / "n"), cwd=tmp_path)
+    assert bad.returncode == 2 and "--speed-kmh" in bad.stderr and "Traceback" not in bad.stderr
