@@ -24,6 +24,8 @@ import numpy as np
 
 from analysis.beam_modes import bending_shape, bending_slope
 from analysis.elements import AssembledModel, ModelBuilder
+from analysis.eigen import Mode, damped_modes, natural_frequencies_hz
+from analysis.fast_frf import ModalFRF
 from analysis.parameters import FULL_SCALE, SCALE_FACTOR, TABLE_2, VehicleParameters, scaled
 
 
@@ -37,6 +39,8 @@ class ScaleModelOptions:
     - ``third_mode_hz``: frequency of bending mode 3 (the paper gives none); None =
       uniform-beam ratio from mode 1 (53.2 Hz).
     - ``extra_mode_damping``: damping ratio of modes beyond the paper's two.
+    - ``mode_damping``: damping ratios of all bending modes (overrides the paper's
+      0.012, 0.003 and ``extra_mode_damping``); None = those defaults.
     - ``suspension_damping``: include the (scaled) Table A-1 primary and secondary
       vertical dampers and the assumed longitudinal primary damper. The paper's
       scale-model equations have none, which would leave undamped rigid modes.
@@ -49,6 +53,7 @@ class ScaleModelOptions:
     n_bending_modes: int = 3
     third_mode_hz: float | None = None
     extra_mode_damping: float = 0.012
+    mode_damping: tuple[float, ...] | None = None
     suspension_damping: bool = True
     primary_source: str = "table2"
     length_scale: float = SCALE_FACTOR
@@ -58,6 +63,10 @@ class ScaleModelOptions:
             raise ValueError(f"primary_source must be 'table2' or 'table_a1', not {self.primary_source!r}")
         if not 0 <= self.n_bending_modes <= 20:
             raise ValueError("n_bending_modes must be between 0 and 20")
+        if self.mode_damping is not None and len(self.mode_damping) != self.n_bending_modes:
+            raise ValueError(f"mode_damping needs {self.n_bending_modes} ratios, got {len(self.mode_damping)}")
+        if self.k_t_n_per_m is not None and not self.k_t_n_per_m >= 0:
+            raise ValueError(f"k_t_n_per_m must be >= 0, not {self.k_t_n_per_m!r}")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -84,7 +93,8 @@ class ScaleModel:
         p = self.p
         n_modes = options.n_bending_modes
         self.mode_frequencies_hz = p.bending_frequencies_hz(n_modes, options.third_mode_hz)
-        self.mode_damping = p.bending_damping(n_modes, options.extra_mode_damping)
+        self.mode_damping = (tuple(float(x) for x in options.mode_damping) if options.mode_damping is not None
+                             else p.bending_damping(n_modes, options.extra_mode_damping))
         if options.primary_source == "table2":
             full_primary_per_bogie, printed_scaled, _ = TABLE_2["primary stiffness (N/m)"]
             self.primary_per_bogie_n_per_m = full_primary_per_bogie / options.length_scale**3
@@ -92,11 +102,22 @@ class ScaleModel:
             self.primary_per_bogie_n_per_m = 4 * p.k_zp
         self.k_t_n_per_m = (options.k_t_n_per_m if options.k_t_n_per_m is not None else p.k_t)
         modes = [f"q{n}" for n in range(1, n_modes + 1)]
-        dofs = ["x_c", "z_c", "theta_c", *modes, "x_bf", "z_bf", "theta_bf", "x_br", "z_br", "theta_br"]
+        dofs = ["x_c", "z_c", "theta_c", *modes, "x_bf", "z_bf", "theta_bf", "x_br", "z_br", "theta_br",
+                *self._extra_dofs()]
         mb = ModelBuilder(dofs)
         self._build(mb, modes)
         self.model: AssembledModel = mb.assemble()
         self.outputs = self._standard_outputs(mb, modes)
+        self._modal_cache: dict[tuple[str, ...], ModalFRF] = {}
+
+    # -- hooks for richer plants (sim_backend.twin_model) ---------------------------------
+    def _extra_dofs(self) -> list[str]:
+        """DOFs appended after the 12 (none here)."""
+        return []
+
+    def _add_shaker(self, mb: ModelBuilder, side: str, bogie_z: str) -> None:
+        """The shaker on bogie ``side``: here an ideal force on ``bogie_z``."""
+        mb.force(f"shaker {side}", {bogie_z: 1.0})
 
     # -- assembly -----------------------------------------------------------------------
     def carbody_vertical(self, x_m: float) -> dict[str, float]:
@@ -140,7 +161,7 @@ class ScaleModel:
                 rod[xb] = rod.get(xb, 0.0) - 1.0
                 rod[tb] = rod.get(tb, 0.0) + p.h_tb
                 mb.spring(f"traction rod {side}", rod, self.k_t_n_per_m)
-            mb.force(f"shaker {side}", {zb: 1.0})
+            self._add_shaker(mb, side, zb)
 
     def _standard_outputs(self, mb: ModelBuilder, modes: list[str]) -> dict[str, Output]:
         p = self.p
@@ -165,17 +186,52 @@ class ScaleModel:
             row[self.model.dofs.index(name)] += value
         return Output(f"carbody_z_at_{x_m:.4f}m", "acceleration", row)
 
+    def add_station(self, x_m: float) -> str:
+        """Register the vertical acceleration at carbody station ``x_m`` as an output; returns its name."""
+        if not 0 <= x_m <= self.p.length:
+            raise ValueError(f"carbody station {x_m} m is outside 0..{self.p.length:.4f} m")
+        out = self.station_output(x_m)
+        self.outputs[out.name] = out
+        return out.name
+
+    # -- eigen-analysis -----------------------------------------------------------------
+    def natural_frequencies_hz(self) -> np.ndarray:
+        """Undamped natural frequencies (n_dof,) in Hz, ascending; see :mod:`analysis.eigen`."""
+        return natural_frequencies_hz(self.model)
+
+    def modes(self) -> list[Mode]:
+        """Damped modes (frequency, damping ratio, complex shape, dominant DOFs)."""
+        return damped_modes(self.model)
+
     # -- frequency domain ---------------------------------------------------------------
     @property
     def force_per_metre(self) -> float:
         """Shaker force per metre of model-scale track input: ``2 k_pz`` (N/m), eqs 34 and 37."""
         return self.primary_per_bogie_n_per_m
 
-    def frf(self, frequency_hz: np.ndarray, outputs: list[str] | None = None) -> np.ndarray:
+    def frf_evaluator(self, outputs: list[str] | None = None) -> ModalFRF:
+        """Cached modal evaluator for ``outputs`` (see :mod:`analysis.fast_frf`)."""
+        names = tuple(outputs or self.outputs)
+        if names not in self._modal_cache:
+            unknown = [n for n in names if n not in self.outputs]
+            if unknown:
+                raise KeyError(f"unknown model output {unknown[0]!r}; known: {list(self.outputs)}")
+            rows = np.array([self.outputs[n].row for n in names])
+            accel = np.array([self.outputs[n].quantity == "acceleration" for n in names])
+            self._modal_cache[names] = ModalFRF(self.model, rows, accel)
+        return self._modal_cache[names]
+
+    def frf(self, frequency_hz: np.ndarray, outputs: list[str] | None = None, method: str = "modal") -> np.ndarray:
         """Response per newton of each shaker force; shape (n_f, n_out, 2) complex.
 
         Accelerations in (m/s^2)/N, displacements in m/N; columns: front, rear shaker.
+        ``method``: "modal" (exact complex modal superposition, fast; the default) or
+        "solve" (batched ``numpy.linalg.solve`` of the dynamic stiffness per frequency).
         """
+        if method == "modal":
+            return self.frf_evaluator(outputs)(np.asarray(frequency_hz, dtype=float))
+        if method != "solve":
+            raise ValueError(f"method must be 'modal' or 'solve', not {method!r}")
         names = outputs or list(self.outputs)
         rows = np.array([self.outputs[n].row for n in names])
         accel = np.array([self.outputs[n].quantity == "acceleration" for n in names])
@@ -215,6 +271,7 @@ class ScaleModel:
             "dofs": list(self.model.dofs),
             "bending_mode_frequencies_hz": list(self.mode_frequencies_hz),
             "bending_mode_damping": list(self.mode_damping),
+            "natural_frequencies_hz": [float(x) for x in self.natural_frequencies_hz()],
             "primary_per_bogie_n_per_m": self.primary_per_bogie_n_per_m,
             "traction_rod_k_n_per_m": self.k_t_n_per_m if self.options.traction_rod else None,
             "force_per_metre_n_per_m": self.force_per_metre,
