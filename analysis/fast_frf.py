@@ -9,9 +9,9 @@ exactly (no truncation: all 2n poles are kept, damping need not be proportional)
 eigen-decomposition is done, an FRF over ``n_f`` frequencies is one complex matrix product
 ``(n_f, 2n) @ (2n, n_out * n_force)``.
 
-Degrees of freedom that carry no element and no force (e.g. ``x_c`` without the traction rod:
-a free rigid longitudinal mode, a defective double pole at 0) are removed first: their
-response to the forces is identically zero and they would make ``A`` non-diagonalisable.
+Degrees of freedom that no force can reach (e.g. ``x_c`` and the bogies' ``x`` without the
+traction rod; ``x_c`` is then a free rigid mode, a defective double pole at 0) are removed
+first: their response is identically zero and they could make ``A`` non-diagonalisable.
 If the eigenvector matrix is still ill-conditioned the evaluator falls back to the direct
 batched solve (``ModalFRF.method`` says which one is used).
 
@@ -22,6 +22,7 @@ the baseline).
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse.csgraph import connected_components
 
 from analysis.elements import AssembledModel
 
@@ -29,12 +30,17 @@ from analysis.elements import AssembledModel
 MAX_EIGENVECTOR_CONDITION = 1e8
 
 
-def _free_dofs(model: AssembledModel) -> np.ndarray:
-    """Boolean mask (n_dof,) of DOFs coupled to nothing: zero rows of K, C, Bf and off-diagonal M."""
-    off_m = model.M - np.diag(np.diag(model.M))
-    coupled = (np.abs(model.K).sum(1) > 0) | (np.abs(model.C).sum(1) > 0) | (np.abs(model.Bf).sum(1) > 0)
-    coupled |= np.abs(off_m).sum(1) > 0
-    return ~coupled
+def forced_dofs(model: AssembledModel) -> np.ndarray:
+    """Boolean mask (n_dof,) of the DOFs the forces can reach.
+
+    DOFs are nodes of a graph whose edges are the non-zero off-diagonal entries of M, C
+    and K; a connected component that no force acts on stays at rest, so it is dropped
+    (exact, not an approximation).
+    """
+    adjacency = (np.abs(model.M) + np.abs(model.C) + np.abs(model.K)) > 0
+    n_comp, label = connected_components(adjacency, directed=False)
+    forced = np.abs(model.Bf).sum(axis=1) > 0
+    return np.isin(label, np.unique(label[forced]))
 
 
 class ModalFRF:
@@ -49,7 +55,7 @@ class ModalFRF:
         self.model = model
         self.rows = np.atleast_2d(np.asarray(rows, dtype=float))
         self.acceleration = np.asarray(acceleration, dtype=bool)
-        keep = ~_free_dofs(model)
+        keep = forced_dofs(model)
         self.kept_dofs = [d for d, k in zip(model.dofs, keep) if k]
         M, C, K, Bf = (model.M[np.ix_(keep, keep)], model.C[np.ix_(keep, keep)],
                        model.K[np.ix_(keep, keep)], model.Bf[keep])
