@@ -184,3 +184,14 @@ def test_psd_from_forces_reduces_to_nominal_for_rank_one_spectrum():
     a = np.stack([np.ones_like(f), np.exp(-2j * np.pi * f * delay)], axis=1) * sm.force_per_metre
     csd = a[:, :, None] * a.conj()[:, None, :] * z0[:, None, None]
     assert np.allclose(sm.psd_from_forces(f, csd), nominal, rtol=1e-10, atol=0)
+
+
+def test_benchmark_case_shapes_and_agreement():
+    from analysis.fast_frf import benchmark_case
+
+    model, rows, accel, f = benchmark_case(256)
+    assert len(model.dofs) == 12 and f.shape == (256,) and f[-1] == 100.0
+    H = frf_modal(model, rows, accel, f)
+    assert H.shape == (256, rows.shape[0], 2)
+    ref = frf_solve_loop(model, rows, accel, f)
+    assert np.max(np.abs(H - ref)) < 1e-9 * np.max(np.abs(ref))
