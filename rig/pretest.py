@@ -4,7 +4,10 @@ floor, the coherence with the drive and the loopback wiring. Pure functions on a
 Record layout: ``quiet_s`` of zero drive (noise floor), then ``drive_s`` of independent
 band-limited Gaussian noise on every output (``level_v_rms`` each, ``band_hz``), with
 raised-cosine ramps of ``ramp_s``. Coherence is the multiple coherence of a channel with
-all commanded outputs (Welch, ``nperseg``), its median over the band is what is judged.
+all commanded outputs (Welch, ``nperseg``) after removing the output latency measured on
+the loopbacks; its 90th percentile over the band is judged (the upper band of a
+software-timed output loses coherence to timing jitter, the lower band does not). A
+loopback's gain is its rms over the drive's rms (independent of timing jitter).
 """
 from __future__ import annotations
 
@@ -28,7 +31,7 @@ class PretestOptions:
     min_coherence: float = 0.5          # response channel: 90th percentile of the coherence in band
     min_snr_db: float = 6.0             # response rms during drive over noise floor
     saturation_fraction: float = 1e-3   # samples at >= 99.5 % of the range
-    loopback_min_coherence: float = 0.9
+    loopback_min_coherence: float = 0.8
     loopback_gain_tolerance: float = 0.1
     max_lag_s: float = 0.1              # largest output latency searched for
 
@@ -69,13 +72,6 @@ def multiple_coherence(y: np.ndarray, x: np.ndarray, fs: float, nperseg: int) ->
     return f, np.clip(g, 0.0, 1.0)
 
 
-def h1_gain(y: np.ndarray, x: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
-    """|H1| = |S_xy| / S_xx of a single-input path: frequencies and gain (n_f,)."""
-    f, sxy = signal.csd(x, y, fs, nperseg=nperseg)
-    _, sxx = signal.welch(x, fs, nperseg=nperseg)
-    return f, np.abs(sxy) / np.maximum(sxx, 1e-300)
-
-
 def estimate_lag(y: np.ndarray, x: np.ndarray, max_lag: int) -> int:
     """Samples by which ``y`` (n,) lags ``x`` (n,): the peak of their cross-correlation
     within +/- ``max_lag`` (FFT, zero-padded)."""
@@ -108,7 +104,8 @@ def assess(ai: np.ndarray, drive: np.ndarray, n_quiet: int, channels: list[Chann
     """Judge every channel. ``ai`` (n, n_ai) volts recorded while ``drive`` (n, n_ao) was commanded.
 
     Returns (per-channel results, faults); a fault is {"channel", "kind", "detail"} with kind
-    "nan", "dead" (flat or not responding), "saturated", "swapped", "loopback-missing", "loopback-gain"."""
+    "nan", "dead" (flat or not responding), "saturated", "swapped", "loopback-missing",
+    "loopback-incoherent", "loopback-gain"."""
     results, faults = [], []
     quiet, active = slice(0, n_quiet), slice(n_quiet, len(ai))
     f_all = np.fft.rfftfreq(opts.nperseg, 1 / fs)
@@ -158,19 +155,23 @@ def assess(ai: np.ndarray, drive: np.ndarray, n_quiet: int, channels: list[Chann
         per_output = []
         for j in range(drive.shape[1]):
             yj, xj = align(y[active], drive[active, j], estimate_lag(y[active], drive[active, j], max_lag))
-            per_output.append(float(np.median(multiple_coherence(yj, xj[:, None], fs, opts.nperseg)[1][band])))
+            per_output.append(float(np.percentile(multiple_coherence(yj, xj[:, None], fs, opts.nperseg)[1][band], 90)))
         res["coherence_per_output"] = dict(zip(output_names, per_output))
         best = int(np.argmax(per_output))
-        if per_output[own] < opts.loopback_min_coherence:
-            if per_output[best] >= opts.loopback_min_coherence:
-                fault("swapped", f"records {output_names[best]!r}, not {output_names[own]!r} "
-                                 f"(coherence {per_output[best]:.2f} vs {per_output[own]:.2f}): check the loopback wiring")
-            else:
-                fault("loopback-missing", f"follows no output (best coherence {per_output[best]:.2f})")
+        if per_output[best] < 0.5:
+            fault("loopback-missing", f"follows no output (best coherence {per_output[best]:.2f})")
             continue
-        ya, xa = align(y[active], drive[active, own], estimate_lag(y[active], drive[active, own], max_lag))
-        _, gain = h1_gain(ya, xa, fs, opts.nperseg)
-        g_med = float(np.median(gain[band]))
+        if best != own:
+            fault("swapped", f"records {output_names[best]!r}, not {output_names[own]!r} "
+                             f"(coherence {per_output[best]:.2f} vs {per_output[own]:.2f}): check the loopback wiring")
+            continue
+        if per_output[own] < opts.loopback_min_coherence:
+            fault("loopback-incoherent", f"coherence {per_output[own]:.2f} with {output_names[own]!r} "
+                                         f"(< {opts.loopback_min_coherence}): noisy wiring or poor output timing")
+            continue
+        # gain from the rms ratio: unlike H1 it does not depend on the output timing jitter
+        g_med = float(np.sqrt(max(level ** 2 - (noise if np.isfinite(noise) else 0.0) ** 2, 0.0))
+                      / np.std(drive[active, own]))
         res["loopback_gain"] = g_med
         if abs(g_med - 1.0) > opts.loopback_gain_tolerance:
             fault("loopback-gain", f"gain {g_med:.3f} V/V from {output_names[own]!r} (expected 1)")
