@@ -28,7 +28,7 @@ from drivers.interfaces import (AnalogInput, AnalogOutput, Backend, BackendSpec,
 from sim_backend.plant import ZohPlant
 
 AI_RANGES_V = (1.024, 2.048, 5.12, 10.24)
-KNOWN_OPTIONS = {"noise_v_rms", "resolution_bits", "output_buffer_s", "fidelity", "faults"}
+KNOWN_OPTIONS = {"noise_v_rms", "resolution_bits", "output_buffer_s", "fidelity", "faults", "twin"}
 
 
 def model_state_space(model: ScaleModel, locations: list[str], newton_per_volt: float):
