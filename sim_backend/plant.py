@@ -3,8 +3,12 @@
 ``s' = A s + B u``, ``y = C s + D u`` with ``u`` held constant over each sample (what a
 D/A converter does). The discrete system ``s[k+1] = Ad s[k] + Bd u[k]`` (``Ad = e^{A dt}``,
 ``Bd = int_0^dt e^{A t} dt B``, from ``scipy.signal.cont2discrete``) is diagonalised
-(``Ad = V diag(lam) V^-1``) and each modal coordinate is advanced by ``scipy.signal.lfilter``
-on the whole block, so a block costs a few C loops, not a Python loop per sample. The
+(``Ad = V diag(lam) V^-1``); one modal coordinate of each conjugate pair is kept. The
+modal recursion ``z[k+1] = lam z[k] + d[k]`` is evaluated exactly in chunks of ``L``
+samples: inside a chunk ``z[cL+k] = lam^k s_c + sum_{j<k} lam^(k-1-j) d[cL+j]`` (a
+precomputed lower-triangular Toeplitz product for all modes at once) and the chunk start
+states are chained ``s_{c+1} = lam^L s_c + sum_j lam^(L-1-j) d[cL+j]``. So a block costs a
+few array products and a loop over ``n/L`` chunks, not a Python loop per sample. The
 state is kept between blocks.
 """
 from __future__ import annotations
@@ -12,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.signal
+
+CHUNK = 32
 
 
 class ZohPlant:
@@ -41,7 +47,14 @@ class ZohPlant:
         self.Ad, self.Bd, self.Cd = Ad, Bd, Cd
         self._V = V[:, keep] * weight
         self.z = np.zeros(self.lam.size, dtype=complex)  # kept modal states at the start of the next block
-        self._a = [np.array([1.0, -l]) for l in self.lam]
+        k = np.arange(CHUNK)
+        self._pow = self.lam[:, None] ** k[None, :]  # (m, L): lam^k
+        diff = k[None, :] - 1 - k[:, None]  # (L_j, L_k): k - 1 - j
+        # transposed Toeplitz, (m, L_j, L_k): lam^(k-1-j) for j < k, so that (chunks, L_j) @ it -> (chunks, L_k)
+        self._toeplitz_t = np.ascontiguousarray(
+            np.where(diff[None] >= 0, self.lam[:, None, None] ** np.maximum(diff, 0)[None], 0))
+        self._tail = self.lam[:, None] ** (CHUNK - 1 - k)[None, :]  # (m, L): lam^(L-1-j)
+        self._lam_l = self.lam**CHUNK
 
     @property
     def state(self) -> np.ndarray:
@@ -60,13 +73,18 @@ class ZohPlant:
         n = u.shape[0]
         if n == 0:
             return np.zeros((0, self.D.shape[0]))
-        drive = u @ self.Bm.T  # (n, n_modes) complex modal forcing
-        zs = np.empty((n, self.lam.size), dtype=complex)
-        for i in range(self.lam.size):
-            # z[k] = lam z[k-1] + drive[k-1]; z[0] = carried state
-            zi = np.array([self.lam[i] * self.z[i]])
-            x = np.concatenate(([self.z[i]], scipy.signal.lfilter([1.0], self._a[i], drive[:-1, i], zi=zi)[0])) \
-                if n > 1 else np.array([self.z[i]])
-            zs[:, i] = x
-            self.z[i] = self.lam[i] * x[-1] + drive[-1, i]
-        return (zs @ self.Cm.T).real + u @ self.D.T
+        m = self.lam.size
+        n_chunks = n // CHUNK + 1  # states z[0..n] are needed (z[n] starts the next block)
+        d = np.zeros((m, n_chunks * CHUNK), dtype=complex)
+        d[:, :n] = self.Bm @ u.T  # modal forcing d[k], (m, n)
+        d = d.reshape(m, n_chunks, CHUNK)
+        particular = np.matmul(d, self._toeplitz_t)  # (m, chunks, L): zero-start response in each chunk
+        tails = np.einsum("mcj,mj->mc", d, self._tail)  # (m, chunks)
+        zs = particular
+        state = self.z
+        for c in range(n_chunks):
+            zs[:, c, :] += self._pow * state[:, None]
+            state = self._lam_l * state + tails[:, c]
+        zs = zs.reshape(m, -1)
+        self.z = zs[:, n].copy()
+        return (self.Cm @ zs[:, :n]).real.T + u @ self.D.T
