@@ -46,6 +46,7 @@ def timing_stats(rate_hz: float, scheduled_s: np.ndarray, actual_s: np.ndarray, 
         "jitter_rms_s": float(np.std(late)),
         "jitter_p99_s": float(np.percentile(np.abs(late - np.mean(late)), 99)),
         "jitter_max_s": float(np.max(np.abs(late - np.mean(late)))),
+        "max_update_gap_s": float(np.max(np.diff(actual_s))),
         "call_duration_mean_s": float(np.mean(call_s)),
         "call_duration_max_s": float(np.max(call_s)),
     })

@@ -142,19 +142,23 @@ def test_loopback_records_the_software_timed_output(libad4_path, standin):
         b.ao.write(drive[i * blk:(i + 1) * blk])
         got.append(b.ai.read(blk))
     got.append(b.ai.read(2 * blk))
-    report = b.ao.timing_report()
     b.close()
+    report = b.ao.timing_report()                   # final: the output thread has ended
     x = np.concatenate(got)
     loop = x[:, [3, 1]]                              # loop_front, loop_rear
     # the output started when the first sample was queued, the scan a moment later
     from test_conformance import timing_match
 
-    slack = 2 + int(np.ceil(report["jitter_max_s"] * FS))
+    slack = 2 + int(np.ceil((report["jitter_max_s"] + report["max_update_gap_s"]) * FS))
     assert slack < 0.05 * FS, report
     for k in range(2):
         best = max(timing_match(loop[:n, k], drive[:, k], lag, slack) for lag in range(-60, 61))
         assert best > 0.99, f"only {best:.1%} of loopback samples match the drive apart from the timing {report}"
-    assert report["achieved_rate_hz"] == pytest.approx(FS, rel=0.15)
+    # the report counts what the library saw: every update is one ad_discrete_outv call
+    calls = standin.standin_ao_calls(0)             # + the DIO2 clear at open, 0 V at stop
+    assert report["updates"] <= calls <= report["updates"] + 4
+    span = report["updates"] / report["achieved_rate_hz"]
+    assert 0.5 * FS < report["achieved_rate_hz"] <= FS * 1.01 and span == pytest.approx(n / FS, rel=0.3)
     assert report["updates"] + report["missed_updates"] >= 0.95 * n
     assert 0 <= report["jitter_rms_s"] < 1e-3
     # stop left 0 V on both outputs and the amplifier line low

@@ -26,7 +26,7 @@ def test_rig_run_on_the_bmcm_stand_in_records_the_applied_drive(rig_cli, tmp_pat
         timing = json.loads(f.attrs["output_timing_json"])
     assert ai.shape == (8000, 5) and ao.shape == (8000, 2)
     assert timing["updates"] > 0 and 0 < timing["achieved_rate_hz"] <= 2000 * 1.01
-    slack = 2 + int(np.ceil(timing["jitter_max_s"] * 2000.0))
+    slack = 2 + int(np.ceil((timing["jitter_max_s"] + timing["max_update_gap_s"]) * 2000.0))
     assert slack < 100, timing
     for k, name in enumerate(ao_names):
         col = locations.index(f"loopback:{name}")

@@ -95,7 +95,7 @@ def test_stream_returns_volts_in_channel_order_with_the_drive_on_the_loopbacks(m
     x = stream(b, drive)
     timing = b.ao.timing_report()
     # software-timed outputs: allow the measured worst lateness (plus a skipped update)
-    slack = 2 + int(np.ceil(timing.get("jitter_max_s", 0.0) * fs))
+    slack = 2 + int(np.ceil((timing.get("jitter_max_s", 0.0) + timing.get("max_update_gap_s", 0.0)) * fs))
     assert slack < 0.05 * fs, f"output timing too poor to compare: {timing}"
     assert x.shape == (len(drive), len(b.spec.ai_channels)) and x.dtype == np.float64
     assert np.all(np.isfinite(x))

@@ -79,8 +79,7 @@ def test_assess_names_the_faulty_channel(fault, expected):
 
 
 def _rig_file(tmp_path, backend_table: str) -> str:
-    text = default_path("sim-rig.toml").read_text()
-    text = text.replace("[backend.sim]\nnoise_v_rms = 2e-5", backend_table)
+    text = default_path("sim-rig.toml").read_text() + "\n" + backend_table + "\n"
     path = tmp_path / "rig.toml"
     path.write_text(text)
     return str(path)
@@ -94,8 +93,7 @@ def test_check_on_the_simulated_rig_passes(rig_cli, tmp_path):
 
 
 def test_check_names_a_faulty_accelerometer_on_the_simulated_rig(rig_cli, tmp_path):
-    rig = _rig_file(tmp_path, '[backend.sim]\nnoise_v_rms = 2e-5\n'
-                              'faults = [{kind = "dead_channel", channel = "bogie_front_z", at_s = 0.0}]')
+    rig = _rig_file(tmp_path, '[[backend.sim.faults]]\nkind = "dead_channel"\nchannel = "bogie_front_z"\nat_s = 0.0')
     proc = rig_cli("check", "--rig", rig, "--duration", "2")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "FAULT bogie_front_z" in proc.stdout
