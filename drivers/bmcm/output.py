@@ -148,6 +148,7 @@ class BmcmAnalogOutput(AnalogOutput):
         sched, actual, calls = [], [], []
         missed, k, block, pos = 0, 0, None, 0
         self._stats = (sched, actual, calls, [0])
+        self._ramp_updates = 0
         with self._cond:  # the time line starts with the first sample
             while not self._queue and not self._stop_requested:
                 self._cond.wait(0.05)
@@ -199,6 +200,7 @@ class BmcmAnalogOutput(AnalogOutput):
         try:
             for i in range(1, n + 1):
                 self._set(np.asarray(start) * (1 - i / n))
+                self._ramp_updates += 1
                 time.sleep(1.0 / self.sample_rate_hz)
         except Exception:  # noqa: BLE001 - the underrun is what gets reported
             pass
@@ -216,6 +218,7 @@ class BmcmAnalogOutput(AnalogOutput):
         rep = timing_stats(self.sample_rate_hz, np.array(sched[:n]), np.array(actual[:n]), np.array(calls[:n]),
                            missed[0])
         rep["timing"] = "software (ad_discrete_outv per sample)"
+        rep["underrun_ramp_updates"] = self._ramp_updates
         return rep
 
     def stop(self) -> None:

@@ -156,7 +156,8 @@ def test_loopback_records_the_software_timed_output(libad4_path, standin):
         assert best > 0.99, f"only {best:.1%} of loopback samples match the drive apart from the timing {report}"
     # the report counts what the library saw: every update is one ad_discrete_outv call
     calls = standin.standin_ao_calls(0)             # + the DIO2 clear at open, 0 V at stop
-    assert report["updates"] <= calls <= report["updates"] + 4
+    ours = report["updates"] + report["underrun_ramp_updates"]   # the queue ran dry after the last block
+    assert ours <= calls <= ours + 4
     span = report["updates"] / report["achieved_rate_hz"]
     assert 0.5 * FS < report["achieved_rate_hz"] <= FS * 1.01 and span == pytest.approx(n / FS, rel=0.3)
     assert report["updates"] + report["missed_updates"] >= 0.95 * n
