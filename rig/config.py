@@ -48,6 +48,7 @@ class ShakerSection:
     force_constant_n_per_a: float = 13.0
     max_force_n: float = 200.0
     max_stroke_m: float = 0.005
+    metres_per_volt: float = 0.0  # displacement-law calibration of the shaker's displacement loop (0 = none)
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,7 @@ class ExcitationSection:
     max_wavelength_m: float = 304.8
     drive_law: str = "force"
     highpass_hz: float = 0.0
+    highpass_order: int = 4  # Butterworth order of the zero-phase high-pass's magnitude
 
 
 @dataclass(frozen=True)
@@ -259,6 +261,10 @@ def _validate(cfg: Config) -> None:
         raise ConfigError(f"{sf}: [excitation] drive_law = {e.drive_law!r}: must be 'force' or 'displacement'")
     if e.highpass_hz < 0:
         raise ConfigError(f"{sf}: [excitation] highpass_hz = {e.highpass_hz}: must be >= 0 (0 = off)")
+    if e.highpass_order < 1:
+        raise ConfigError(f"{sf}: [excitation] highpass_order = {e.highpass_order}: must be >= 1")
+    if e.drive_law == "displacement" and not cfg.shakers.metres_per_volt > 0:
+        raise ConfigError(f"{rf}: [shakers] metres_per_volt = {cfg.shakers.metres_per_volt}: drive_law 'displacement' needs a calibration > 0")
     _positive(rf, "rig", "scale_factor", cfg.rig.scale_factor)
     _positive(rf, "shakers", "force_constant_n_per_a", cfg.shakers.force_constant_n_per_a)
     _positive(rf, "amplifier", "gain_a_per_v", cfg.amplifier.gain_a_per_v)

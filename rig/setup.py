@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from analysis.parameters import FULL_SCALE
 from analysis.scale_model import ScaleModel, ScaleModelOptions
 from drivers.interfaces import BackendSpec, ChannelSpec
@@ -15,6 +17,7 @@ from rig import __version__
 from rig.config import Config, to_toml
 from rig.safety import ChannelLimit
 from signals.drive import Excitation, ExcitationSpec
+from signals.limits import DriveCheck, DriveLimitExceeded, DriveLimits, check_drive, response_rms
 
 
 class DriveLimitError(ValueError):
@@ -37,6 +40,15 @@ def newton_per_volt(cfg: Config) -> float:
     return cfg.amplifier.gain_a_per_v * cfg.shakers.force_constant_n_per_a
 
 
+def drive_newton_per_volt(cfg: Config, model: ScaleModel) -> float:
+    """Force on the bogie per drive volt: amplifier gain x force constant (force law), or the
+    equivalent ``2 k_pz * metres_per_volt`` of the displacement law (the shaker imposes z0
+    under the primary springs), so that loopback volts x this = the model's input force."""
+    if cfg.excitation.drive_law == "displacement":
+        return model.force_per_metre * cfg.shakers.metres_per_volt
+    return newton_per_volt(cfg)
+
+
 def excitation_spec(cfg: Config, model: ScaleModel | None = None) -> ExcitationSpec:
     model = model or scale_model(cfg)
     e, s = cfg.excitation, cfg.session
@@ -45,28 +57,50 @@ def excitation_spec(cfg: Config, model: ScaleModel | None = None) -> ExcitationS
                           scale_factor=cfg.rig.scale_factor, bogie_distance_m=2 * FULL_SCALE.l_b,
                           sample_rate_hz=s.sample_rate_hz, seed=s.seed, duration_s=s.duration_s, ramp_s=s.ramp_s,
                           drive_law=e.drive_law, force_per_metre_n_per_m=model.force_per_metre,
-                          volts_per_newton=1.0 / newton_per_volt(cfg))
+                          volts_per_newton=1.0 / newton_per_volt(cfg), highpass_hz=e.highpass_hz,
+                          highpass_order=e.highpass_order, metres_per_volt=cfg.shakers.metres_per_volt)
 
 
-def check_drive_limits(cfg: Config, excitation: Excitation) -> dict:
-    """Peak volts, current and force of the whole planned drive against the limits.
+def drive_limits(cfg: Config) -> DriveLimits:
+    a, sh = cfg.amplifier, cfg.shakers
+    return DriveLimits(ao_range_v=cfg.daq.ao_range_v, amplifier_gain_a_per_v=a.gain_a_per_v,
+                       max_current_a=a.max_current_a, max_output_voltage_v=a.max_output_voltage_v,
+                       load_resistance_ohm=a.load_resistance_ohm, force_constant_n_per_a=sh.force_constant_n_per_a,
+                       max_force_n=sh.max_force_n, max_stroke_m=sh.max_stroke_m)
+
+
+def evaluate_drive(cfg: Config, excitation: Excitation, model: ScaleModel | None = None,
+                   stats: dict | None = None) -> DriveCheck:
+    """The whole planned drive against every limit (``signals.limits``); ``stats``: a
+    previous ``excitation.scan()`` result (else one exact pass is made here)."""
+    model = model or scale_model(cfg)
+    spec = excitation.spec
+    stats = stats or excitation.scan()
+    z = stats["z0_m"]
+    crest = max(z["crest_factor"])
+    f = np.linspace(spec.lowest_frequency_hz, min(spec.highest_frequency_hz, spec.sample_rate_hz / 2), 20001)
+    H = model.frf(f, ["bogie_front_z", "bogie_rear_z"]) * (-model.force_per_metre / (2 * np.pi * f) ** 2)[:, None, None]
+    s_z0 = spec.applied_z0_psd_model(f)
+    bogie = response_rms(f, H, s_z0, spec.delay_s)
+    relative = response_rms(f, H, s_z0, spec.delay_s, relative=True)
+    return check_drive(drive_limits(cfg), spec.drive_law, max(stats["volts"]["peak"]), max(z["peak"]), crest,
+                       model.force_per_metre, bogie_rms_m=float(bogie.max()), relative_rms_m=float(relative.max()),
+                       highpass_on=spec.highpass_hz > 0)
+
+
+def check_drive_limits(cfg: Config, excitation: Excitation, model: ScaleModel | None = None) -> dict:
+    """Peak volts, current, amplifier voltage, force and stroke of the whole planned drive
+    against the limits (methods in ``signals.limits``).
 
     Raises :class:`DriveLimitError` naming the limit, the value reached and what to change.
     Returns the peaks for the record.
     """
-    peak_v = excitation.peak_volts()
-    peak_a = peak_v * cfg.amplifier.gain_a_per_v
-    peak_n = peak_a * cfg.shakers.force_constant_n_per_a
-    hint = "lower [excitation] speed_kmh or track_class quality, or the amplifier gain_a_per_v"
-    checks = (("D/A range [daq] ao_range_v", peak_v, cfg.daq.ao_range_v, "V",
-               "raise [amplifier] gain_a_per_v (fewer volts per newton), or lower the speed or track class"),
-              ("amplifier current [amplifier] max_current_a", peak_a, cfg.amplifier.max_current_a, "A", hint),
-              ("shaker force [shakers] max_force_n", peak_n, cfg.shakers.max_force_n, "N",
-               "lower the speed or choose a smoother track class"))
-    for name, value, limit, unit, change in checks:
-        if value > limit:
-            raise DriveLimitError(f"drive exceeds the {name}: peak {value:.4g} {unit} > {limit:g} {unit}; {change}")
-    return {"peak_drive_v": peak_v, "peak_current_a": peak_a, "peak_force_n": peak_n}
+    check = evaluate_drive(cfg, excitation, model)
+    try:
+        check.raise_if_exceeded()
+    except DriveLimitExceeded as exc:
+        raise DriveLimitError(str(exc)) from None
+    return check.peaks()
 
 
 def channel_specs(cfg: Config) -> tuple[tuple[ChannelSpec, ...], tuple[ChannelSpec, ...]]:
@@ -82,8 +116,11 @@ def backend_spec(cfg: Config, realtime: bool = False) -> BackendSpec:
     ao, ai = channel_specs(cfg)
     name = cfg.rig.backend
     options = cfg.backend_options.get(name, {})
+    gain = cfg.amplifier.gain_a_per_v
+    if name == "sim" and cfg.excitation.drive_law == "displacement":  # the twin applies the force 2 k_pz z0
+        gain = drive_newton_per_volt(cfg, scale_model(cfg)) / cfg.shakers.force_constant_n_per_a
     return BackendSpec(name=name, sample_rate_hz=cfg.session.sample_rate_hz, ao_channels=ao, ai_channels=ai,
-                       amplifier_gain_a_per_v=cfg.amplifier.gain_a_per_v,
+                       amplifier_gain_a_per_v=gain,
                        shaker_force_constant_n_per_a=cfg.shakers.force_constant_n_per_a, realtime=realtime,
                        seed=cfg.session.seed, options=dict(options), model=model_options(cfg), vehicle=FULL_SCALE)
 
@@ -113,7 +150,7 @@ def file_attributes(cfg: Config, spec: ExcitationSpec, model: ScaleModel, drive_
         "excitation_json": json.dumps(spec.as_dict()),
         "model_json": json.dumps(model.describe()),
         "drive_peaks_json": json.dumps(drive_peaks),
-        "newton_per_volt": newton_per_volt(cfg),
+        "newton_per_volt": drive_newton_per_volt(cfg, model),
     }
 
 

@@ -3,7 +3,13 @@
 Spatial one-sided PSDs in SI: ``Omega`` in rad/m, result in m^2/(rad/m).
 The formula's own units are cm^2 rad/m for ``A`` and cm^2/(rad/m) for ``S``; the
 1e-4 factor converts. ``k`` is the usual factor 0.25 (some authors use 1).
-Outside the wavelength band ``[min_wavelength_m, max_wavelength_m]`` the PSD is 0.
+Outside the wavelength band ``[min_wavelength_m, max_wavelength_m]`` the PSD is 0
+(default band 1.524-304.8 m, the commonly quoted validity).
+
+Temporal form at speed ``v`` (m/s): ``S_t(f) = 2 pi S(2 pi f / v) / v`` in m^2/Hz. All
+amplitudes here are full scale; at model scale (length scale ``phi``, velocity scale
+``phi``, time scale 1) the frequency axis is unchanged and the PSD is divided by
+``phi^2`` (:func:`model_scale_temporal_psd`).
 """
 from __future__ import annotations
 
@@ -91,3 +97,66 @@ def vertical_temporal_psd(frequency_hz: np.ndarray, speed_m_per_s: float, track_
 
 def kmh_to_m_per_s(speed_kmh: float) -> float:
     return speed_kmh / 3.6
+
+
+def model_speed_kmh(full_scale_speed_kmh: float, scale_factor: float) -> float:
+    """Model-scale speed (km/h) for a full-scale speed: ``v / phi`` (300 km/h -> 12.245 km/h at 1:24.5)."""
+    return full_scale_speed_kmh / scale_factor
+
+
+def alignment_temporal_psd(frequency_hz: np.ndarray, speed_m_per_s: float, track_class: int, k: float = 0.25,
+                           min_wavelength_m: float = DEFAULT_MIN_WAVELENGTH_M,
+                           max_wavelength_m: float = DEFAULT_MAX_WAVELENGTH_M) -> np.ndarray:
+    """Temporal alignment PSD (m^2/Hz) at ``speed_m_per_s``, full-scale amplitudes."""
+    return temporal_psd(alignment_psd, frequency_hz, speed_m_per_s, track_class=track_class, k=k,
+                        min_wavelength_m=min_wavelength_m, max_wavelength_m=max_wavelength_m)
+
+
+def cross_level_temporal_psd(frequency_hz: np.ndarray, speed_m_per_s: float, track_class: int, k: float = 0.25,
+                             min_wavelength_m: float = DEFAULT_MIN_WAVELENGTH_M,
+                             max_wavelength_m: float = DEFAULT_MAX_WAVELENGTH_M) -> np.ndarray:
+    """Temporal cross-level PSD (m^2/Hz, rail-height difference) at ``speed_m_per_s``, full scale."""
+    return temporal_psd(cross_level_psd, frequency_hz, speed_m_per_s, track_class=track_class, k=k,
+                        min_wavelength_m=min_wavelength_m, max_wavelength_m=max_wavelength_m)
+
+
+#: the spatial spectra by name (m^2/(rad/m))
+SPATIAL_PSD = {"vertical": vertical_psd, "alignment": alignment_psd, "cross_level": cross_level_psd}
+
+
+def model_scale_temporal_psd(frequency_hz: np.ndarray, full_scale_speed_kmh: float, track_class: int,
+                             scale_factor: float, k: float = 0.25, kind: str = "vertical",
+                             min_wavelength_m: float = DEFAULT_MIN_WAVELENGTH_M,
+                             max_wavelength_m: float = DEFAULT_MAX_WAVELENGTH_M) -> np.ndarray:
+    """Temporal PSD (m^2/Hz) of the model-scale profile: the full-scale temporal PSD at the
+    full-scale speed divided by ``scale_factor^2`` (time scale 1: same frequencies).
+
+    ``kind``: "vertical", "alignment" or "cross_level"; shape of ``frequency_hz``."""
+    if kind not in SPATIAL_PSD:
+        raise ValueError(f"FRA spectrum kind must be one of {', '.join(SPATIAL_PSD)}, not {kind!r}")
+    full = temporal_psd(SPATIAL_PSD[kind], frequency_hz, kmh_to_m_per_s(full_scale_speed_kmh),
+                        track_class=track_class, k=k, min_wavelength_m=min_wavelength_m,
+                        max_wavelength_m=max_wavelength_m)
+    return full / scale_factor**2
+
+
+def spatial_from_temporal(frequency_hz: np.ndarray, temporal_psd_m2_per_hz: np.ndarray,
+                          speed_m_per_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`temporal_psd`: (wavenumber rad/m, PSD m^2/(rad/m)), same shapes."""
+    f = np.asarray(frequency_hz, dtype=float)
+    return 2 * np.pi * f / speed_m_per_s, np.asarray(temporal_psd_m2_per_hz) * speed_m_per_s / (2 * np.pi)
+
+
+def vertical_variance_m2(track_class: int, k: float = 0.25, min_wavelength_m: float = DEFAULT_MIN_WAVELENGTH_M,
+                         max_wavelength_m: float = DEFAULT_MAX_WAVELENGTH_M) -> float:
+    """Closed-form integral of :func:`vertical_psd` over the wavelength band (m^2, full scale).
+
+    ``int k A Oc^2 / (O^2 (O^2 + Oc^2)) dO = k A [-1/O - atan(O/Oc)/Oc]`` between the band's
+    wavenumbers; the same at every speed (the temporal form only stretches the axis)."""
+    _check_class(track_class)
+    lo, hi = 2 * np.pi / max_wavelength_m, 2 * np.pi / min_wavelength_m
+
+    def primitive(om: float) -> float:
+        return -1.0 / om - np.arctan(om / OMEGA_C) / OMEGA_C
+
+    return float(k * A_V[track_class] * CM2_TO_M2 * (primitive(hi) - primitive(lo)))

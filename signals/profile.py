@@ -14,7 +14,11 @@ with ``s_j`` evaluated as its band-limited periodic interpolant. An output with 
 shift), so the rear bogie sees exactly the front profile delayed by ``2 l_b / v``.
 
 Samples depend only on the seed, the PSD, the sample rate and the segment length,
-never on the block sizes asked for; memory is a few segments whatever the length.
+never on the block sizes asked for; memory is a few segments whatever the length (the
+cache evicts every segment older than the oldest one the last block needed, so blocks
+are expected in increasing order; going back regenerates the same samples, only slower).
+A frequency-domain filter (e.g. a zero-phase high-pass) belongs in ``psd``: it then
+shapes each segment's spectrum exactly, and the output stays block-size independent.
 """
 from __future__ import annotations
 
@@ -58,7 +62,9 @@ class ProfileStream:
 
     # -- segments -------------------------------------------------------------------------
     def _spectrum(self, j: int) -> np.ndarray:
-        rng = np.random.default_rng([self.seed, j + 1])
+        # segment j's noise comes from the seed sequence [seed, (j + 1) mod 2^32]; j >= -1 for the
+        # undelayed output, more negative j only under a delay longer than one hop
+        rng = np.random.default_rng([self.seed, (j + 1) % 2**32])
         return np.fft.rfft(rng.standard_normal(self.n)) * self._amplitude
 
     def _segment(self, j: int, column: int, frac: float) -> np.ndarray:
@@ -99,7 +105,6 @@ class ProfileStream:
             pos = idx - whole - frac
             j_first = int(np.floor((pos[0] - self.n + 0.5) / self.hop)) + 1
             j_last = int(np.floor((pos[-1] + 0.5) / self.hop))
-            j_first = max(j_first, -1)
             oldest = j_first if oldest is None else min(oldest, j_first)
             for j in range(j_first, j_last + 1):
                 x = pos - j * self.hop
@@ -111,6 +116,11 @@ class ProfileStream:
                 out[sel, col] += w[sel] * self._segment(j, col if frac else -1, frac)[m]
         self._evict(oldest if oldest is not None else 0)
         return out
+
+    @property
+    def cached_segments(self) -> int:
+        """Number of segments held in memory (bounded: a few per output, whatever the length)."""
+        return len(self._cache)
 
     def describe(self) -> dict:
         return {"method": "overlap-add of seeded periodic Gaussian segments, sine window, exact delays",
