@@ -91,8 +91,11 @@ def chi2_interval(dof: float, confidence: float = 0.99) -> tuple[float, float]:
 
 def third_octave_bands(lo_hz: float, hi_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Base-10 one-third-octave bands whose nominal centre lies in [lo_hz, hi_hz]:
-    centres ``10^(n/10)``, edges ``centre * 10^(+-1/20)``; returns (centre, lower, upper) Hz."""
-    n = np.arange(int(np.ceil(10 * np.log10(lo_hz) - 1e-3)), int(np.floor(10 * np.log10(hi_hz) + 1e-3)) + 1)
+    centres ``10^(n/10)``, edges ``centre * 10^(+-1/20)``; returns (centre, lower, upper) Hz.
+
+    Nominal centres (2, 31.5, ...) differ from the exact ones by up to 1.3 % (the "2 Hz"
+    band's exact centre is 1.995 Hz), hence the 0.06 tolerance on ``n = 10 log10(f)``."""
+    n = np.arange(int(np.ceil(10 * np.log10(lo_hz) - 0.06)), int(np.floor(10 * np.log10(hi_hz) + 0.06)) + 1)
     c = 10.0 ** (n / 10)
     return c, c * 10 ** (-1 / 20), c * 10 ** (1 / 20)
 

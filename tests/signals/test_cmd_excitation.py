@@ -1,0 +1,118 @@
+"""`rig excitation` and the limit refusal, through the real CLI in subprocesses."""
+import json
+import re
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from scipy import integrate, signal
+
+from signals import fra
+from tests.conftest import run_rig
+from rig.config import default_path
+
+SCALE = 24.5
+
+
+@pytest.fixture(scope="module")
+def preview_300s(tmp_path_factory):
+    out = tmp_path_factory.mktemp("excitation") / "preview"
+    proc = run_rig("excitation", "--duration", "300", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc.stdout
+
+
+def test_third_octave_within_1_db_and_rear_delay(preview_300s):
+    out, _ = preview_300s
+    with h5py.File(out / "drive.h5", "r") as f:
+        assert f.attrs["format"] == "rig-drive"
+        z = f["excitation"][...]
+        ao = f["ao"][...]
+        fs = float(f.attrs["sample_rate_hz"])
+    assert z.shape == (600000, 2) and ao.shape == (600000, 2)
+    front = z[:, 0]
+    nperseg = 2**15
+    freq, p = signal.welch(front, fs, window="hann", nperseg=nperseg, noverlap=nperseg // 2, detrend=False)
+    v = 300 / 3.6
+    for n in range(3, 17):  # nominal one-third-octave bands 2 ... 40 Hz
+        centre = 10 ** (n / 10)
+        lo, hi = centre * 10 ** (-1 / 20), centre * 10 ** (1 / 20)
+        sel = (freq >= lo) & (freq < hi)
+        achieved = p[sel].mean()
+        # the target band mean by quadrature of the model-scale temporal FRA PSD (k = 0.25)
+        tgt, _ = integrate.quad(lambda x: float(fra.vertical_temporal_psd(np.array([x]), v, 6)[0]) / SCALE**2, lo, hi)
+        err_db = 10 * np.log10(achieved / (tgt / (hi - lo)))
+        assert abs(err_db) < 1.0, (centre, err_db)
+    d = 420  # 0.210 s at 2 kHz
+    np.testing.assert_allclose(z[d:, 1], z[:-d, 0], rtol=0, atol=1e-9 * np.abs(z).max())
+    # /ao is the drive law on /excitation: 2 k_pz z0 / (force constant x gain), zero at both ends
+    mid = slice(10000, -10000)
+    k = ao[mid] / z[mid]
+    assert np.allclose(k, 1339.0 / 1.3, rtol=1e-3)
+    assert np.abs(ao[0]).max() == 0 and np.abs(ao[-1]).max() == 0
+
+
+def test_statistics_and_figure(preview_300s):
+    out, stdout = preview_300s
+    summary = json.loads((out / "excitation.json").read_text())
+    st = summary["statistics"]
+    with h5py.File(out / "drive.h5", "r") as f:
+        z, ao = f["excitation"][...], f["ao"][...]
+    np.testing.assert_allclose(st["z0_model_m"]["rms"], np.sqrt(np.mean(z**2, axis=0)), rtol=1e-9)
+    np.testing.assert_allclose(st["volts"]["peak"], np.abs(ao).max(axis=0), rtol=1e-6)  # /ao is float32
+    assert st["peak_volts"] == pytest.approx(np.abs(ao).max(), rel=1e-6)
+    assert st["ao_range_v"] == 10.24
+    assert {r["name"] for r in summary["limits"]} == {"D/A range", "amplifier current", "amplifier output voltage",
+                                                       "shaker force", "shaker stroke"}
+    assert re.search(r"peak volts [\d.]+ V against the limit 10.24 V", stdout)
+    assert "crest factor" in stdout and "no high-pass" in stdout
+    png = (out / "excitation_psd.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
+
+
+def test_highpass_effect_is_stated(tmp_path):
+    proc = run_rig("excitation", "--duration", "30", "--highpass-hz", "2", "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    hp = json.loads((tmp_path / "excitation.json").read_text())["highpass"]
+    assert hp["attenuation_db"]["at_fc"] == pytest.approx(-3.0103, abs=1e-3)  # Butterworth: half power at f_c
+    assert 0 < hp["variance_removed_fraction"] < 1
+    assert "high-pass 2 Hz" in proc.stdout and "% of the profile variance" in proc.stdout
+
+
+def test_preview_matches_the_recorded_session(default_session_file, tmp_path):
+    """`rig run` (blocks of 200) and `rig excitation` (blocks of 65536): the same samples."""
+    proc = run_rig("excitation", "--duration", "60", "--out", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(tmp_path / "drive.h5", "r") as a, h5py.File(default_session_file, "r") as b:
+        assert np.array_equal(a["excitation"][...], b["excitation"][...])
+        assert np.array_equal(a["ao"][...], b["ao"][...])
+
+
+def _rig_with(tmp_path: Path, table: str, key: str, value: str) -> Path:
+    text = default_path("sim-rig.toml").read_text()
+    new, n = re.subn(rf"(\[{re.escape(table)}\][^\[]*?\n){key} = [^\n]*", rf"\g<1>{key} = {value}", text, count=1)
+    assert n == 1
+    path = tmp_path / "rig.toml"
+    path.write_text(new)
+    return path
+
+
+@pytest.mark.parametrize("table, key, value, unit", [("daq", "ao_range_v", "0.5", "V"),
+                                                     ("shakers", "max_stroke_m", "0.0004", "m")])
+def test_over_limit_session_is_refused_before_anything_is_written(tmp_path, table, key, value, unit):
+    rig = _rig_with(tmp_path, table, key, value)
+    out = tmp_path / "s.h5"
+    proc = run_rig("run", "--rig", rig, "--out", out, "--no-plot")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    line = lines[0]
+    assert f"[{table}] {key}" in line
+    assert re.search(rf"peak [\d.e-]+ {unit} > {re.escape(value.rstrip('0'))}[\d]* {unit}", line), line
+    assert "track_class" in line
+    assert not out.exists() and not list(tmp_path.glob("*.h5*"))
+    prev = tmp_path / "preview"
+    proc2 = run_rig("excitation", "--rig", rig, "--out", prev)
+    assert proc2.returncode == 2 and f"[{table}] {key}" in proc2.stderr
+    assert not prev.exists()
