@@ -165,6 +165,7 @@ class ManualAmplifier(Amplifier):
         self.gain_a_per_v = float(gain_a_per_v)
         self._set_line = set_enable_line
         self._enabled = False
+        self.last_error = ""
 
     def enable(self) -> None:
         if self._set_line is not None:
@@ -172,9 +173,12 @@ class ManualAmplifier(Amplifier):
         self._enabled = True
 
     def disable(self) -> None:
+        """Drop the enable line; never raises (a failing line is recorded in ``last_error``)."""
         try:
             if self._set_line is not None:
                 self._set_line(False)
+        except Exception as exc:  # noqa: BLE001 - called from finally blocks
+            self.last_error = f"{type(exc).__name__}: {exc}"
         finally:
             self._enabled = False
 

@@ -145,3 +145,21 @@ def test_output_running_dry_is_an_underrun(make_backend):
         for _ in range(5):
             b.ai.read(BLOCK, timeout_s=1.0)
             b.ao.write(np.zeros((BLOCK, len(b.spec.ao_channels))))
+
+
+def test_manual_amplifier_disable_never_raises():
+    """disable() runs in finally blocks: a failing enable line must not raise, and the state is off."""
+    from drivers.interfaces import ManualAmplifier
+
+    calls = []
+
+    def line(on):
+        calls.append(on)
+        if not on:
+            raise OSError("line driver gone")
+
+    amp = ManualAmplifier(0.1, line)
+    amp.enable()
+    assert amp.enabled
+    amp.disable()
+    assert not amp.enabled and calls == [True, False] and "line driver gone" in amp.last_error
