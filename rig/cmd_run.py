@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
     p.add_argument("--gui", action="store_true", help="open the live view (the simulated rig then runs in real time)")
     p.add_argument("--realtime", action="store_true", help="pace the simulated rig at real time")
     p.add_argument("--no-plot", action="store_true", help="skip the quick-look PSD figure after the session")
+    from rig.cmd_view import add_screenshot_arguments  # --screenshot PNG [--after S], with --gui
+
+    add_screenshot_arguments(p)
 
 
 def overrides_from_args(args) -> dict:
@@ -54,12 +57,21 @@ def run(args) -> int:
         from rig.cli import UsageError
 
         raise UsageError(f"--out {out}: the session file must end in .h5")
+    if getattr(args, "screenshot", None) or getattr(args, "after", None) is not None:
+        from rig.cli import UsageError
+        from rig.cmd_view import check_screenshot_args
+
+        if not args.gui:
+            raise UsageError("--screenshot needs --gui")
+        check_screenshot_args(args)
     realtime = bool(args.realtime or args.gui)
     prepared = prepare(cfg, out, realtime=realtime)
     if args.gui:
         from rig.gui_run import run_with_gui  # the live view (issue 8)
 
-        result = run_with_gui(prepared)
+        result = run_with_gui(prepared, screenshot=args.screenshot, after_s=args.after)
+        if args.screenshot:
+            print(f"screenshot: {args.screenshot}")
     else:
         result = run_prepared(prepared, progress=sys.stderr.isatty())
     print(f"session file: {out}  ({result.status}, {result.n_samples} samples, {result.wall_s:.1f} s wall)")

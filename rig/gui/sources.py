@@ -1,0 +1,205 @@
+"""Where the live view's blocks come from (no Qt).
+
+- :class:`BusSource`: a running session in this process; drains the bounded
+  :class:`rig.session.LiveBus` (the input thread never waits for the viewer: the bus drops
+  its oldest block when full and counts it).
+- :class:`FileSource`: a session file, opened read-only with SWMR and *without* HDF5 file
+  locking (a locking reader would stop the recorder from re-opening the file to write its
+  final status). While the file says ``status = "recording"`` it follows the writer
+  (``Dataset.refresh()``), skipping ahead if it falls more than ``max_lag_s`` behind;
+  a finished file is replayed at ``speed`` times real time (0: all at once).
+
+Every source has ``poll() -> list[(start, volts)]``, ``status()`` (state text),
+``finished`` and ``dropped_blocks`` (display frames lost) and ``events()``.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from rig.recorder import read_status
+
+
+class BusSource:
+    """Blocks of a running :class:`rig.session.SessionRunner` (``runner_ref()`` may be None before start)."""
+
+    def __init__(self, live_bus, runner_ref, out_path: Path | None = None, finished_ref=None):
+        self.bus = live_bus
+        self.runner_ref = runner_ref
+        self.out_path = Path(out_path) if out_path else None
+        self.finished_ref = finished_ref or (lambda: False)
+
+    def poll(self) -> list:
+        return self.bus.drain()
+
+    @property
+    def dropped_blocks(self) -> int:
+        return self.bus.dropped
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.finished_ref())
+
+    def status(self) -> str:
+        runner = self.runner_ref()
+        return runner.state.value if runner is not None else "idle"
+
+    def acquired(self) -> int | None:
+        runner = self.runner_ref()
+        return runner.acquired if runner is not None else None
+
+    def events(self) -> list:
+        runner = self.runner_ref()
+        return list(runner.events) if runner is not None else []
+
+    def file_size(self) -> int | None:
+        try:
+            return os.path.getsize(self.out_path) if self.out_path else None
+        except OSError:
+            return None
+
+
+def open_swmr(path: Path) -> h5py.File:
+    """Read-only, SWMR, no file lock (see module docstring); falls back to a plain read."""
+    try:
+        return h5py.File(path, "r", libver="latest", swmr=True, locking=False)
+    except OSError:
+        return h5py.File(path, "r", locking=False)
+
+
+class FileSource:
+    """Blocks of a session file (follow while recording, else replay); see module docstring."""
+
+    def __init__(self, path: str | Path, speed: float = 1.0, block_samples: int = 200, max_lag_s: float = 5.0,
+                 clock=time.monotonic):
+        from rig.session_file import SessionFileError, _validate
+
+        self.path = Path(path)
+        if not self.path.exists():
+            raise SessionFileError(f"{self.path}: file not found")
+        if self.path.is_dir():
+            raise SessionFileError(f"{self.path}: is a directory, not a session file")
+        try:
+            h5 = open_swmr(self.path)
+        except OSError as exc:
+            raise SessionFileError(f"{self.path}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]})") from None
+        try:
+            self.sf = _validate(self.path, h5)
+        except SessionFileError:
+            h5.close()
+            raise
+        except Exception as exc:  # noqa: BLE001 - corrupt internals surface as many exception types
+            h5.close()
+            raise SessionFileError(f"{self.path}: corrupt session file ({type(exc).__name__})") from None
+        self.following = self.sf.status == "recording"
+        self.final_status = None if self.following else self.sf.status
+        self.speed = float(speed)
+        self.block = int(block_samples)
+        self.fs = self.sf.sample_rate_hz
+        self.max_lag = int(max_lag_s * self.fs)
+        self.clock = clock
+        self.t0: float | None = None
+        self.pos = 0
+        self.dropped_blocks = 0
+        self._stop_seen_at: float | None = None
+        self._events: list = []
+
+    # -- reading -------------------------------------------------------------------------------
+    def _available(self) -> int:
+        h5 = self.sf.h5
+        if self.following:
+            for name in ("ai", "events"):
+                h5[name].refresh()
+        return int(h5["ai"].shape[0])
+
+    def poll(self) -> list:
+        avail = self._available()
+        if self.t0 is None:
+            self.t0 = self.clock()
+        if self.following:
+            target = avail
+            if target - self.pos > self.max_lag:  # fell behind the writer: skip, count the frames
+                skip_to = target - self.max_lag // 2
+                self.dropped_blocks += max(1, (skip_to - self.pos) // self.block)
+                self.pos = skip_to
+        elif self.speed <= 0:
+            target = avail
+        else:
+            target = min(avail, int((self.clock() - self.t0) * self.speed * self.fs))
+        out = []
+        if target > self.pos:
+            data = np.asarray(self.sf.h5["ai"][self.pos:target], dtype=float)
+            for k in range(0, len(data), self.block):
+                out.append((self.pos + k, data[k:k + self.block]))
+            self.pos = target
+        if self.following:
+            self._check_end(avail)
+        return out
+
+    def _check_end(self, avail: int) -> None:
+        """The writer has written its ``stop`` event: re-open until the final status shows."""
+        ev = self.events()
+        if not ev or ev[-1][1] != "stop" or self.pos < avail:
+            return
+        now = self.clock()
+        if self._stop_seen_at is None:
+            self._stop_seen_at = now
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                status = read_status(f)
+        except OSError:
+            status = "recording"  # still being closed
+        if status != "recording":
+            self.final_status = status
+            self.following = False
+        elif now - self._stop_seen_at > 10.0:
+            self.final_status = "recording (writer gone)"
+            self.following = False
+
+    # -- status ----------------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        if self.following:
+            return False
+        return self.pos >= int(self.sf.h5["ai"].shape[0])
+
+    def events(self) -> list:
+        ds = self.sf.h5["events"]
+        n = ds.shape[0]
+        if n != len(self._events):
+            rec = ds[:n]
+            self._events = [(float(r["time_s"]), r["kind"].decode(), r["detail"].decode("utf-8", "replace"))
+                            for r in rec]
+        return self._events
+
+    def status(self) -> str:
+        if self.following:
+            state = "recording"
+            for _, kind, detail in self.events():
+                if kind in ("ramp", "run"):
+                    state = detail or kind
+                elif kind == "abort":
+                    state = "ramp-down (abort)"
+            return f"following: {state}"
+        if self.finished:
+            return self.final_status or "done"
+        return f"replay ({self.final_status})"
+
+    def acquired(self) -> int:
+        return self.pos
+
+    def file_size(self) -> int | None:
+        try:
+            return os.path.getsize(self.path)
+        except OSError:
+            return None
+
+    def close(self) -> None:
+        try:
+            self.sf.h5.close()
+        except Exception:  # noqa: BLE001
+            pass
