@@ -32,7 +32,7 @@ class LiveSpectraOptions:
     fraction (0..<1), ``window`` name (scipy), ``averaging`` "linear" | "exponential",
     ``n_exponential``: time constant of exponential averaging, in segments."""
 
-    nperseg: int = 2048
+    nperseg: int = 4096
     overlap: float = 0.5
     window: str = "hann"
     averaging: str = "linear"
@@ -199,7 +199,7 @@ class TraceBuffer:
         if self.latest < 0:
             return np.zeros(0, dtype=np.int64), np.zeros((0, self.data.shape[1]))
         lo = self.latest - self.capacity + 1
-        valid = self.index >= lo
+        valid = (self.index >= lo) & (self.index >= 0)
         idx = self.index[valid]
         order = np.argsort(idx)
         return idx[order], self.data[valid][order]
