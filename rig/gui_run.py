@@ -11,7 +11,7 @@ Controls and how a session ends (exit statuses per DESIGN.md):
   ``ramp_down_max_s``, the session ends early with ``status = "aborted"``,
   ``abort_reason = "stopped by the operator ..."`` (exit 1: the file is cut short);
 - **Abort**, closing the window, Ctrl-C or SIGTERM: the same ramp-down, with
-  ``abort_reason`` naming the cause (exit 1);
+  ``abort_reason`` naming the cause (exit 1); Ctrl-C and SIGTERM also close the window;
 - a session that reaches its planned end is ``completed`` (exit 0) and the window stays
   open for inspection until it is closed;
 - with ``--screenshot PNG --after S`` the window is written to PNG after S seconds and
@@ -128,8 +128,7 @@ def run_with_gui(prepared, screenshot: str | None = None, after_s: float | None 
         name = signal.Signals(signum).name
         if controller.started:
             controller.abort(f"interrupted by {name}")
-        else:
-            window.close()
+        window.close()
 
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -107,9 +107,30 @@ class FileSource:
         self.dropped_blocks = 0
         self._stop_seen_at: float | None = None
         self._events: list = []
+        self._reopen_pending = False
+        self._closed = False
 
     # -- reading -------------------------------------------------------------------------------
+    def _reopen(self) -> bool:
+        """Open the file afresh into ``self.sf``; False (and retried on the next poll) while
+        the writer is in the middle of closing it."""
+        from rig.session_file import _validate
+
+        h5 = None
+        try:
+            h5 = open_swmr(self.path)
+            self.sf = _validate(self.path, h5)
+        except Exception:  # noqa: BLE001 - h5py raises OSError, KeyError, ValueError... mid-close
+            if h5 is not None:
+                h5.close()
+            self._reopen_pending = True
+            return False
+        self._reopen_pending = False
+        return True
+
     def _available(self) -> int:
+        if self._reopen_pending and not self._reopen():
+            return self.pos
         h5 = self.sf.h5
         if self.following:
             for name in ("ai", "events"):
@@ -117,6 +138,8 @@ class FileSource:
         return int(h5["ai"].shape[0])
 
     def poll(self) -> list:
+        if self._closed:
+            return []
         avail = self._available()
         if self.t0 is None:
             self.t0 = self.clock()
@@ -141,20 +164,24 @@ class FileSource:
         return out
 
     def _check_end(self, avail: int) -> None:
-        """The writer has written its ``stop`` event: re-open until the final status shows."""
-        ev = self.events()
+        """The writer has written its ``stop`` event: re-open until the final status shows.
+
+        HDF5 shares one open file per process, so the final attributes only appear after
+        our own handle is closed and the file opened afresh."""
+        ev = [] if self._reopen_pending else self.events()
         if not ev or ev[-1][1] != "stop" or self.pos < avail:
             return
         now = self.clock()
         if self._stop_seen_at is None:
             self._stop_seen_at = now
-        try:
-            with h5py.File(self.path, "r", locking=False) as f:
-                status = read_status(f)
-        except OSError:
-            status = "recording"  # still being closed
-        if status != "recording":
-            self.final_status = status
+        if now - getattr(self, "_last_reopen", -1e9) < 0.3:
+            return
+        self._last_reopen = now
+        self.sf.h5.close()
+        if not self._reopen():
+            return
+        if self.sf.status != "recording":
+            self.final_status = self.sf.status
             self.following = False
         elif now - self._stop_seen_at > 10.0:
             self.final_status = "recording (writer gone)"
@@ -163,11 +190,15 @@ class FileSource:
     # -- status ----------------------------------------------------------------------------------
     @property
     def finished(self) -> bool:
+        if self._closed:
+            return True
         if self.following:
             return False
         return self.pos >= int(self.sf.h5["ai"].shape[0])
 
     def events(self) -> list:
+        if self._reopen_pending or self._closed:
+            return self._events
         ds = self.sf.h5["events"]
         n = ds.shape[0]
         if n != len(self._events):
@@ -199,6 +230,7 @@ class FileSource:
             return None
 
     def close(self) -> None:
+        self._closed = True
         try:
             self.sf.h5.close()
         except Exception:  # noqa: BLE001
