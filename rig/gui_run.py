@@ -101,7 +101,7 @@ class SessionController:
 
 
 def run_with_gui(prepared, screenshot: str | None = None, after_s: float | None = None,
-                 refresh_hz: float = 10.0, on_window=None) -> SessionResult:
+                 refresh_hz: float = 12.0, on_window=None) -> SessionResult:
     """Open the live view over ``prepared`` (see module docstring); returns the session result.
 
     ``on_window(window, controller)`` is called once the window exists (tests use it)."""

@@ -50,7 +50,7 @@ class LiveWindow(QtWidgets.QMainWindow):
     ``controller``: object with ``start()``, ``stop()``, ``abort()``, ``started``,
     ``finished`` (None: view only)."""
 
-    def __init__(self, meta, source, controller=None, refresh_hz: float = 10.0,
+    def __init__(self, meta, source, controller=None, refresh_hz: float = 12.0,
                  options: LiveSpectraOptions = LiveSpectraOptions(), trace_window_s: float = 10.0):
         super().__init__()
         pg.setConfigOptions(antialias=False, background="w", foreground="k")
@@ -72,6 +72,7 @@ class LiveWindow(QtWidgets.QMainWindow):
         self._build_plots()
         self._build_status()
         self.timer = QtCore.QTimer(self)
+        self.timer.setTimerType(QtCore.Qt.PreciseTimer)
         self.timer.setInterval(max(1, int(round(1000.0 / refresh_hz))))
         self.timer.timeout.connect(self.refresh)
         self.timer.start()

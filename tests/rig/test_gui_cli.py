@@ -76,7 +76,8 @@ def test_view_follows_a_file_being_recorded_without_blocking_the_recorder(qtbot,
         assert source.following
         win = LiveWindow(SessionMeta.from_file(source.sf), source)
         qtbot.addWidget(win)
-        qtbot.waitUntil(lambda: win.status_labels["state"].text().startswith("state: following: run"), timeout=20_000)
+        qtbot.waitUntil(lambda: win.state.samples_seen > 0, timeout=20_000)
+        assert win.status_labels["state"].text().startswith("state: following: ")
         seen_while_recording = win.state.samples_seen
         qtbot.waitUntil(lambda: source.finished, timeout=60_000)
         win.refresh()

@@ -105,7 +105,12 @@ def test_live_session_plots_what_is_recorded_and_what_the_model_predicts(qtbot, 
     j = names.index("drive_front_loopback")
     _, coh = scipy.signal.coherence(seg[:, j], seg[:, i], fs=fs, nperseg=4096, noverlap=2048)
     cx, cy = _curve(win.coh_curves[RESPONSE])
-    np.testing.assert_allclose(cy, coh[np.isin(fw, cx)], atol=1e-4)
+    ref = coh[np.isin(fw, cx)]
+    # in the excited band; above it both signals are at the noise floor, where the file's
+    # float32 rounding alone moves the coherence by ~1e-4
+    band = cx <= 50.0
+    np.testing.assert_allclose(cy[band], ref[band], atol=1e-5)
+    np.testing.assert_allclose(cy, ref, atol=1e-3)
 
     # nominal prediction against the state-space route
     px, pp = _curve(win.pred_curves[RESPONSE])
@@ -166,29 +171,32 @@ def test_averaging_controls_and_channel_selection_on_a_replayed_file(qtbot, defa
     from rig.gui.sources import FileSource
 
     source = FileSource(default_session_file, speed=0)
-    win = LiveWindow(SessionMeta.from_file(source.sf), source)
-    qtbot.addWidget(win)
-    win.refresh()
-    assert not win.start_button.isEnabled() and not win.abort_button.isEnabled()  # a viewer does not control
-    st = win.state
-    with h5py.File(default_session_file, "r", locking=False) as f:  # same locking flag as the viewer's handle
-        x = f["ai"][:, 0].astype(float)
-        planned = int(f.attrs["n_samples_planned"])
-    ramp = 2 * 2000
-    assert st.welch.first_segment_start == ramp
-    fw, pw = scipy.signal.welch(x[ramp:st.welch.last_segment_end], fs=2000.0, nperseg=4096, noverlap=2048)
-    fx, py = _curve(win.psd_curves[RESPONSE])
-    np.testing.assert_allclose(py, pw[np.isin(fw, fx)], rtol=1e-4, atol=1e-8 * pw.max())
-    assert win.status_labels["state"].text() == "state: completed"
-    assert win.status_labels["samples"].text() == f"samples {planned} / {planned}"
+    try:
+        win = LiveWindow(SessionMeta.from_file(source.sf), source)
+        qtbot.addWidget(win)
+        win.refresh()
+        assert not win.start_button.isEnabled() and not win.abort_button.isEnabled()  # a viewer does not control
+        st = win.state
+        with h5py.File(default_session_file, "r", locking=False) as f:  # same locking flag as the viewer's handle
+            x = f["ai"][:, 0].astype(float)
+            planned = int(f.attrs["n_samples_planned"])
+        ramp = 2 * 2000
+        assert st.welch.first_segment_start == ramp
+        fw, pw = scipy.signal.welch(x[ramp:st.welch.last_segment_end], fs=2000.0, nperseg=4096, noverlap=2048)
+        fx, py = _curve(win.psd_curves[RESPONSE])
+        np.testing.assert_allclose(py, pw[np.isin(fw, fx)], rtol=1e-4, atol=1e-8 * pw.max())
+        assert win.status_labels["state"].text() == "state: completed"
+        assert win.status_labels["samples"].text() == f"samples {planned} / {planned}"
 
-    win.n_exp_box.setValue(4)
-    win.averaging_box.setCurrentText("exponential")
-    assert st.options.averaging == "exponential" and st.options.n_exponential == 4
-    assert st.welch.n_averages == 0 and len(_curve(win.psd_curves[RESPONSE])[0]) == 0  # switching resets
-    assert "exponential, N = 4" in win.averages_label.text()
-    win.set_checked(["bogie_front_z", "drive_rear_loopback"])
-    win.refresh()
-    assert len(_curve(win.trace_curves["drive_rear_loopback"])[0]) > 0
-    assert len(_curve(win.trace_curves[RESPONSE])[0]) == 0 and len(_curve(win.coh_curves[RESPONSE])[0]) == 0
-    win.close()
+        win.n_exp_box.setValue(4)
+        win.averaging_box.setCurrentText("exponential")
+        assert st.options.averaging == "exponential" and st.options.n_exponential == 4
+        assert st.welch.n_averages == 0 and len(_curve(win.psd_curves[RESPONSE])[0]) == 0  # switching resets
+        assert "exponential, N = 4" in win.averages_label.text()
+        win.set_checked(["bogie_front_z", "drive_rear_loopback"])
+        win.refresh()
+        assert len(_curve(win.trace_curves["drive_rear_loopback"])[0]) > 0
+        assert len(_curve(win.trace_curves[RESPONSE])[0]) == 0 and len(_curve(win.coh_curves[RESPONSE])[0]) == 0
+    finally:
+        win.close()
+        source.close()  # HDF5 shares open files per process: leave no handle behind
