@@ -1,27 +1,69 @@
-"""Offline analysis of one session file: PSDs, model comparison, full-scale comfort, figures.
+"""Offline analysis of session files: spectra, FRFs, model comparison, full-scale comfort.
 
-``analyze(path, out_dir)`` returns the ``summary.json`` dict (DESIGN.md contract) and
-writes it with the figures. The model comparison uses the *measured* drive: the
-loopback channels, converted to shaker force with the recorded ``newton_per_volt``, give
-the force cross-spectral matrix, and the scale model turns it into the predicted PSD of
-each response channel (``ScaleModel.psd_from_forces``). So the comparison does not
-depend on how well the output followed the command.
+One pass over the file in chunks (:meth:`SessionFile.iter_chunks`) feeds a Welch
+cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
+``scipy.signal.welch``/``csd`` for the recorded parameters), running moments and the
+streamed W_b 5-s rms values (:mod:`analysis.streaming_comfort`); memory does not depend on
+the file size. From the CSD matrix of the analysed channels come each channel's PSD, the
+single-input H1 FRF and coherence from each drive loopback to each response, and the model
+comparison from the *measured* drive: the loopbacks times ``newton_per_volt`` give the force
+CSD, and ``ScaleModel.psd_from_forces`` the predicted response PSDs.
+
+``analyze(path, out_dir)`` keeps the one-file contract (``out_dir/summary.json`` + figures);
+:func:`analyze_files` adds the exports, the PDF report and the multi-file layout
+(``DIR/<stem>/...`` per file + ``DIR/comparison.json``). Outputs are written to a staging
+folder and moved into place at the end, ``summary.json`` / ``comparison.json`` last, so a
+failure leaves no partial output.
 """
 from __future__ import annotations
 
 import json
+import shutil
+import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from analysis.comfort import n_mv_vertical, weighted_rms_from_psd
+from analysis.comfort import weighted_rms_from_psd
 from analysis.scale_model import ScaleModel, ScaleModelOptions
-from analysis.spectra import (WelchParams, bogie_base_anti_peaks_hz, csd_matrix, mean_abs_db_error, peak_frequencies,
-                              psd)
+from analysis.spectra import WelchParams, bogie_base_anti_peaks_hz, mean_abs_db_error, peak_frequencies
+from analysis.streaming_comfort import StreamingIntervalRms
+from analysis.streaming_spectra import CsdAccumulator, MomentAccumulator, h1_from_csd, psd_from_csd
 from rig.session_file import SessionFile, SessionFileError, _text, open_session
 
 COMPARISON_BAND_HZ = (3.0, 20.0)
 COMFORT_CHANNEL_LOCATION = "carbody_centre_z"
+SESSION_KEYS = ("backend", "speed_kmh_full_scale", "scale_factor", "track_class", "seed", "created_utc")
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """What to analyse and how. ``channels``: names to analyse (None: all); the drive
+    loopbacks are always added (FRFs and the model comparison need them)."""
+
+    welch: WelchParams = WelchParams()
+    band_hz: tuple[float, float] = COMPARISON_BAND_HZ
+    channels: tuple[str, ...] | None = None
+    chunk_samples: int = 1 << 17
+    comfort_interval_s: float = 5.0
+
+
+@dataclass
+class SessionResult:
+    """Arrays and the summary of one analysed file (arrays: f (n_f,), per-name (n_f,))."""
+
+    summary: dict
+    f: np.ndarray
+    psd: dict[str, np.ndarray]
+    predicted: dict[str, np.ndarray] = field(default_factory=dict)
+    frf: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # (resp, drive)
+
+
+def _value(v):
+    if isinstance(v, (bytes, str)):
+        return _text(v)
+    return v.item() if hasattr(v, "item") else v
 
 
 def _model_from_file(sf: SessionFile) -> ScaleModel:
@@ -32,120 +74,265 @@ def _model_from_file(sf: SessionFile) -> ScaleModel:
         raise SessionFileError(f"{sf.path}: stored model options are invalid ({exc})") from None
 
 
-def measured_force_csd(sf: SessionFile, params: WelchParams) -> tuple[np.ndarray, np.ndarray] | None:
-    """Force CSD matrix (n_f, 2, 2) from the two loopback channels, or None if absent."""
+def drive_columns(sf: SessionFile) -> dict[int, int]:
+    """{ao index: ai column} of the loopback channels (location ``loopback:<ao name>``)."""
     ao_names = [_text(x) for x in sf.h5["ao"].attrs.get("names", [])]
     cols = {}
     for i, loc in enumerate(sf.locations):
         if loc.startswith("loopback:") and loc.split(":", 1)[1] in ao_names:
-            cols[ao_names.index(loc.split(":", 1)[1])] = sf.names[i]
-    if sorted(cols) != [0, 1]:
-        return None
+            cols[ao_names.index(loc.split(":", 1)[1])] = i
+    return dict(sorted(cols.items()))
+
+
+def check_inputs(sf: SessionFile, options: AnalysisOptions) -> list[int]:
+    """Validate channels and band against the file; returns the analysed /ai columns (sorted)."""
+    if sf.n_samples < 16:
+        raise SessionFileError(f"{sf.path}: only {sf.n_samples} samples recorded: nothing to analyse")
+    if options.channels:
+        cols = set()
+        for name in options.channels:
+            if name not in sf.names:
+                raise SessionFileError(f"--channels {name}: no such channel in {sf.path} "
+                                       f"(channels: {', '.join(sf.names)})")
+            cols.add(sf.names.index(name))
+        cols |= set(drive_columns(sf).values())
+    else:
+        cols = set(range(len(sf.names)))
+    lo, hi = options.band_hz
+    nyquist = sf.sample_rate_hz / 2
+    if not (0 <= lo < hi <= nyquist):
+        raise SessionFileError(f"--band {lo:g} {hi:g}: need 0 <= LO < HI <= {nyquist:g} Hz (Nyquist of {sf.path})")
+    p = options.welch.resolved(sf.n_samples)
+    df = sf.sample_rate_hz / p.nperseg
+    if np.floor(hi / df) < np.ceil(lo / df):
+        raise SessionFileError(f"--band {lo:g} {hi:g}: contains no frequency bin (resolution {df:.4g} Hz)")
+    return sorted(cols)
+
+
+def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> SessionResult:
+    """One streaming pass over ``sf``; returns arrays and the summary dict (DESIGN.md contract)."""
+    cols = check_inputs(sf, options)
+    fs = sf.sample_rate_hz
+    p = options.welch.resolved(sf.n_samples)
+    names = [sf.names[i] for i in cols]
+    comfort_idx = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
+    scale = float(sf.attrs["scale_factor"])
+    acc = CsdAccumulator(len(cols), fs, p)
+    moments = MomentAccumulator(len(cols))
+    interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
+    for _, block in sf.iter_chunks(cols, options.chunk_samples):
+        acc.feed(block)
+        moments.feed(block)
+        if interval_rms is not None:
+            interval_rms.feed(block[:, comfort_idx] * scale)  # acceleration scale phi, time scale 1
+    f, S = acc.result()
+    P = psd_from_csd(S)
+    rms = moments.rms()
+    psd_by_name = {n: P[:, k] for k, n in enumerate(names)}
+    channels = {n: {"unit": sf.units[i], "location": sf.locations[i], "rms": float(rms[k]),
+                    "mean": float(moments.sum[k] / moments.n), "peak_frequencies_hz": peak_frequencies(f, P[:, k])}
+                for k, (n, i) in enumerate(zip(names, cols))}
+    result = SessionResult({}, f, psd_by_name)
+
+    drives = {ao: cols.index(i) for ao, i in drive_columns(sf).items() if i in cols}
+    responses = [k for k, i in enumerate(cols) if not sf.locations[i].startswith("loopback:")]
+    frf_summary = {}
+    for r in responses:
+        for d in drives.values():
+            H, coh = h1_from_csd(S, d, r)
+            result.frf[(names[r], names[d])] = (H, coh)
+            sel = (f >= options.band_hz[0]) & (f <= options.band_hz[1])
+            frf_summary[f"{names[r]}/{names[d]}"] = {
+                "response": names[r], "drive": names[d], "estimator": "H1 = S_yx / S_xx (single input)",
+                "unit": f"({sf.units[cols[r]]})/({sf.units[cols[d]]})",
+                "mean_coherence_in_band": float(np.mean(coh[sel])),
+                "peak_magnitude_hz": float(f[sel][np.argmax(np.abs(H[sel]))])}
+
+    model = _model_from_file(sf)
+    comparison = {}
     newton_per_volt = float(sf.attrs.get("newton_per_volt", np.nan))
-    if not np.isfinite(newton_per_volt):
-        return None
-    forces = np.column_stack([sf.engineering(cols[0]), sf.engineering(cols[1])]) * newton_per_volt
-    return csd_matrix(forces, sf.sample_rate_hz, params)
+    warnings = []
+    if sorted(drives) == [0, 1] and np.isfinite(newton_per_volt):
+        idx = [drives[0], drives[1]]
+        force_csd = S[:, idx][:, :, idx] * newton_per_volt**2
+        compared = [k for k in responses if sf.locations[cols[k]] in model.outputs]
+        if compared:
+            pred = model.psd_from_forces(f, force_csd, [sf.locations[cols[k]] for k in compared])
+            for j, k in enumerate(compared):
+                result.predicted[names[k]] = pred[:, j]
+                comparison[names[k]] = {"band_hz": [float(x) for x in options.band_hz],
+                                        "prediction": "scale model from measured drive CSD",
+                                        "mean_abs_db_error": mean_abs_db_error(f, P[:, k], pred[:, j],
+                                                                               options.band_hz)}
+    else:
+        warnings.append("no model comparison: the file lacks both drive loopbacks or newton_per_volt")
+
+    comfort = None
+    if comfort_idx is not None:
+        name = names[comfort_idx]
+        comfort = {"channel": name, "scaling": f"accelerations x {scale:g} (time scale 1)",
+                   "weighting": "W_b (iso2631)", "a_w_from": "Welch PSD x scale^2, integral of |W_b|^2 G df",
+                   "a_w": weighted_rms_from_psd(f, P[:, comfort_idx] * scale**2),
+                   "N_MVz_from": f"{options.comfort_interval_s:g}-s rms of the weighted series, 95th percentile",
+                   "weighting_filter": interval_rms.describe()}
+        try:
+            nmv = interval_rms.n_mv()
+            comfort.update({"N_MVz": nmv["N_MVz"], "a_zp95": nmv["a_zp95"], "n_intervals_5s": nmv["n_intervals"]})
+        except ValueError as exc:
+            comfort.update({"N_MVz": None, "note": str(exc)})
+    if sf.cut_short:
+        warnings.insert(0, f"session was cut short (status {sf.status!r}): analysed the "
+                           f"{sf.n_samples / fs:.1f} s that were recorded")
+    delay_s = float(sf.attrs.get("bogie_delay_s", 2 * 8.75 / (float(sf.attrs["speed_kmh_full_scale"]) / 3.6)))
+    result.summary = {
+        "file": str(sf.path), "status": sf.status, "cut_short": sf.cut_short, "warnings": warnings,
+        "ai_channel_names": list(sf.names), "n_samples": sf.n_samples, "duration_s": sf.n_samples / fs, "sample_rate_hz": fs,
+        "session": {k: _value(sf.attrs[k]) for k in SESSION_KEYS if k in sf.attrs},
+        "welch": {**p.as_dict(), "fs_hz": fs, "scaling": "density", "onesided": True, "average": "mean",
+                  "boundary": None, "padded": False, "n_segments": acc.n_segments,
+                  "estimator": "streamed over the file; equals scipy.signal.welch / csd with these parameters"},
+        "channels": channels, "frf": frf_summary, "model_comparison": comparison,
+        "model": model.describe(), "bogie_delay_s": delay_s,
+        "bogie_base_anti_peaks_hz": bogie_base_anti_peaks_hz(delay_s, 50.0),
+        "comfort_full_scale": comfort,
+    }
+    return result
+
+
+def key_figures(summary: dict) -> dict:
+    """One row of the multi-session table."""
+    c = summary.get("comfort_full_scale") or {}
+    model_opts = summary.get("model", {}).get("options", {})
+    row = {"file": summary["file"], "status": summary["status"], "duration_s": summary["duration_s"],
+           **{k: summary["session"].get(k) for k in ("track_class", "speed_kmh_full_scale", "seed")},
+           "traction_rod": model_opts.get("traction_rod"),
+           "comfort_channel": c.get("channel"), "a_w": c.get("a_w"), "N_MVz": c.get("N_MVz")}
+    ch = summary["channels"].get(c.get("channel", ""), {})
+    row["rms"] = ch.get("rms")
+    row["peak_frequencies_hz"] = ch.get("peak_frequencies_hz")
+    cmp = summary["model_comparison"].get(c.get("channel", ""), {})
+    row["mean_abs_db_error"] = cmp.get("mean_abs_db_error")
+    return row
+
+
+def _write_one(result: SessionResult, folder: Path, figures: bool, exports: bool, report: bool) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    s = result.summary
+    if exports:
+        from rig.exports import write_psd_csv, write_uff_frf, write_uff_psd
+
+        s["exports"] = [write_psd_csv(folder / "psd.csv", result),
+                        write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
+    if figures or report:
+        from rig.report import session_figures, write_figures
+
+        figs = session_figures(result)
+        written = write_figures(figs, folder, s, png=figures, pdf=folder / "report.pdf" if report else None)
+        s["figures"] = written["png"]
+        if report:
+            s["report"] = written["pdf"]
+    (folder / "summary.json").write_text(json.dumps(s, indent=2))
+
+
+def _staging_dir(out: Path) -> Path:
+    anchor = out.parent
+    while not anchor.exists():
+        anchor = anchor.parent
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.staging-", dir=anchor))
+
+
+def _commit(stage: Path, out: Path, last: tuple[str, ...] = ("summary.json", "comparison.json")) -> None:
+    """Move every staged file to the same place under ``out``; the ``last`` names at the end."""
+    files = sorted((p for p in stage.rglob("*") if p.is_file()), key=lambda p: (p.name in last, len(p.parts)))
+    for src in files:
+        dst = out / src.relative_to(stage)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        src.replace(dst)
+
+
+def _rewrite_paths(obj, stage: Path, out: Path):
+    if isinstance(obj, str) and obj.startswith(str(stage)):
+        return str(out) + obj[len(str(stage)):]
+    if isinstance(obj, list):
+        return [_rewrite_paths(x, stage, out) for x in obj]
+    if isinstance(obj, dict):
+        return {k: _rewrite_paths(v, stage, out) for k, v in obj.items()}
+    return obj
+
+
+def _unique_stems(paths: list[Path]) -> list[str]:
+    seen: dict[str, int] = {}
+    stems = []
+    for p in paths:
+        n = seen.get(p.stem, 0) + 1
+        seen[p.stem] = n
+        stems.append(p.stem if n == 1 else f"{p.stem}-{n}")
+    return stems
+
+
+def analyze_files(paths: list[str | Path], out_dir: str | Path, options: AnalysisOptions = AnalysisOptions(),
+                  figures: bool = True, exports: bool = True, report: bool = True) -> dict:
+    """Analyse one or more files. One file: ``out_dir/summary.json`` (+ figures, psd.csv,
+    psd.uff, frf.uff, report.pdf). Several: ``out_dir/<stem>/...`` per file plus
+    ``out_dir/comparison.json``, ``comparison.csv``, overlay figures and ``comparison.pdf``.
+    Every file is opened and validated before anything is computed. Returns the summary
+    (one file) or the comparison dict (several)."""
+    paths = [Path(p) for p in paths]
+    out = Path(out_dir)
+    opened = []
+    try:
+        for p in paths:
+            sf = open_session(p)
+            opened.append(sf)
+            check_inputs(sf, options)
+        results = [compute(sf, options) for sf in opened]
+    finally:
+        for sf in opened:
+            sf.close()
+    stage = _staging_dir(out)
+    try:
+        if len(results) == 1:
+            _write_one(results[0], stage, figures, exports, report)
+            final = _rewrite_paths(results[0].summary, stage, out)
+            (stage / "summary.json").write_text(json.dumps(final, indent=2))
+        else:
+            from rig.report import comparison_figures, write_figures
+
+            stems = _unique_stems(paths)
+            for stem, r in zip(stems, results):
+                _write_one(r, stage / stem, figures, exports, report)
+                (stage / stem / "summary.json").write_text(
+                    json.dumps(_rewrite_paths(r.summary, stage, out), indent=2))
+            rows = [dict(key_figures(r.summary), folder=stem) for stem, r in zip(stems, results)]
+            final = {"sessions": rows, "welch": results[0].summary["welch"], "band_hz": list(options.band_hz)}
+            _write_comparison_csv(stage / "comparison.csv", rows)
+            if figures or report:
+                written = write_figures(comparison_figures(results, stems), stage, None, png=figures,
+                                        pdf=stage / "comparison.pdf" if report else None)
+                final["figures"], final["report"] = written["png"], written["pdf"]
+            final = _rewrite_paths(final, stage, out)
+            (stage / "comparison.json").write_text(json.dumps(final, indent=2))
+        _commit(stage, out)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return final
+
+
+def _write_comparison_csv(path: Path, rows: list[dict]) -> None:
+    cols = ["folder", "file", "status", "duration_s", "track_class", "speed_kmh_full_scale", "seed", "traction_rod",
+            "comfort_channel", "rms", "a_w", "N_MVz", "mean_abs_db_error", "peak_frequencies_hz"]
+    lines = [",".join(cols)]
+    for r in rows:
+        vals = []
+        for c in cols:
+            v = r.get(c)
+            vals.append(" ".join(f"{x:.4f}" for x in v) if isinstance(v, list) else "" if v is None else str(v))
+        lines.append(",".join(f'"{v}"' if "," in v else v for v in vals))
+    path.write_text("\n".join(lines) + "\n")
 
 
 def analyze(path: str | Path, out_dir: str | Path, params: WelchParams = WelchParams(),
             band_hz: tuple[float, float] = COMPARISON_BAND_HZ, figures: bool = True) -> dict:
-    """Analyse one session file; writes ``out_dir/summary.json`` (+ PNGs); returns the summary."""
-    with open_session(path) as sf:
-        if sf.n_samples < 16:
-            raise SessionFileError(f"{sf.path}: only {sf.n_samples} samples recorded: nothing to analyse")
-        fs = sf.sample_rate_hz
-        p = params.resolved(sf.n_samples)
-        response = [i for i, loc in enumerate(sf.locations) if not loc.startswith("loopback:")]
-        channels, spectra = {}, {}
-        for i, name in enumerate(sf.names):
-            x = sf.engineering(name)
-            f, pxx = psd(x, fs, p)
-            spectra[name] = pxx
-            channels[name] = {"unit": sf.units[i], "location": sf.locations[i], "rms": float(np.sqrt(np.mean(x**2))),
-                              "peak_frequencies_hz": peak_frequencies(f, pxx)}
-        model = _model_from_file(sf)
-        delay_s = float(sf.attrs.get("bogie_delay_s", 2 * 8.75 / (float(sf.attrs["speed_kmh_full_scale"]) / 3.6)))
-        comparison, predicted = {}, {}
-        forces = measured_force_csd(sf, p)
-        if forces is not None:
-            f_force, S = forces
-            names = [sf.names[i] for i in response if sf.locations[i] in model.outputs]
-            if names:
-                locs = [sf.locations[sf.names.index(n)] for n in names]
-                pred = model.psd_from_forces(f_force, S, locs)
-                for k, n in enumerate(names):
-                    predicted[n] = pred[:, k]
-                    comparison[n] = {"band_hz": list(band_hz), "prediction": "scale model from measured drive CSD",
-                                     "mean_abs_db_error": mean_abs_db_error(f, spectra[n], pred[:, k], band_hz)}
-        comfort = _comfort(sf, f, spectra)
-        summary = {
-            "file": str(sf.path), "status": sf.status, "cut_short": sf.cut_short, "n_samples": sf.n_samples,
-            "duration_s": sf.n_samples / fs, "sample_rate_hz": fs,
-            "session": {k: (_text(sf.attrs[k]) if isinstance(sf.attrs[k], (bytes, str)) else sf.attrs[k].item()
-                            if hasattr(sf.attrs[k], "item") else sf.attrs[k])
-                        for k in ("backend", "speed_kmh_full_scale", "scale_factor", "track_class", "seed")},
-            "welch": {**p.as_dict(), "fs_hz": fs, "scaling": "density", "onesided": True},
-            "channels": channels, "model_comparison": comparison,
-            "model": model.describe(), "bogie_delay_s": delay_s,
-            "bogie_base_anti_peaks_hz": bogie_base_anti_peaks_hz(delay_s, 50.0),
-            "comfort_full_scale": comfort,
-        }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if figures:
-        summary["figures"] = _figures(out, summary, f, spectra, predicted)
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "summary.json")
-    return summary
-
-
-def _comfort(sf: SessionFile, f: np.ndarray, spectra: dict) -> dict | None:
-    names = [n for n, loc in zip(sf.names, sf.locations) if loc == COMFORT_CHANNEL_LOCATION]
-    if not names:
-        return None
-    name = names[0]
-    scale = float(sf.attrs["scale_factor"])
-    accel_full = sf.engineering(name) * scale  # acceleration scale phi, time scale 1
-    out = {"channel": name, "scaling": f"accelerations x {scale:g} (time scale 1)", "weighting": "W_b (iso2631)",
-           "a_w": weighted_rms_from_psd(f, spectra[name] * scale**2)}
-    try:
-        nmv = n_mv_vertical(accel_full, sf.sample_rate_hz)
-        out.update({"N_MVz": nmv["N_MVz"], "a_zp95": nmv["a_zp95"], "n_intervals_5s": nmv["n_intervals"]})
-    except ValueError as exc:
-        out.update({"N_MVz": None, "note": str(exc)})
-    return out
-
-
-def _figures(out: Path, summary: dict, f: np.ndarray, spectra: dict, predicted: dict) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-    for name, pred in predicted.items():
-        fig, ax = plt.subplots(figsize=(8, 5))
-        sel = (f > 0.5) & (f <= 100)
-        ax.loglog(f[sel], spectra[name][sel], label="measured (Welch)", color="C0")
-        ax.loglog(f[sel], pred[sel], label="scale model, measured drive", color="C3", lw=1.2)
-        for fa in summary["bogie_base_anti_peaks_hz"]:
-            ax.axvline(fa, color="0.6", ls=":", lw=0.8)
-        band = summary["model_comparison"][name]["band_hz"]
-        ax.axvspan(*band, color="C2", alpha=0.06)
-        err = summary["model_comparison"][name]["mean_abs_db_error"]
-        s = summary["session"]
-        ax.set_title(f"{name}: class {s['track_class']}, {s['speed_kmh_full_scale']:g} km/h full scale, "
-                     f"seed {s['seed']} — {err:.2f} dB mean |error| {band[0]:g}–{band[1]:g} Hz", fontsize=9)
-        ax.set_xlabel("frequency (Hz)")
-        unit = summary["channels"][name]["unit"]
-        ax.set_ylabel(f"PSD ({unit})²/Hz")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(title="dotted: bogie-base anti-peaks", fontsize=8, title_fontsize=8)
-        path = out / f"psd_{name}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(str(path))
-    return written
+    """One file: writes ``out_dir/summary.json`` (+ PNG figures); returns the summary."""
+    return analyze_files([path], out_dir, AnalysisOptions(welch=params, band_hz=tuple(band_hz)),
+                         figures=figures, exports=figures, report=False)

@@ -57,6 +57,31 @@ class SessionFile:
         stop = self.n_samples if stop is None else stop
         return np.asarray(self.h5["ai"][start:stop, i], dtype=float) / self.sensitivity[i]
 
+    def iter_chunks(self, columns: list[int] | None = None, chunk_samples: int = 1 << 17):
+        """Yield ``(start, block)`` over the recorded samples; ``block`` (n, n_cols) float64 in
+        engineering units (volts / sensitivity) of ``columns`` (default: all /ai columns).
+
+        Reads ``chunk_samples`` rows at a time (rounded to the dataset's chunking), so memory
+        does not depend on the file size. A read failure raises :class:`SessionFileError`."""
+        ai = self.h5["ai"]
+        cols = list(range(len(self.names))) if columns is None else list(columns)
+        rows = max(1, int(chunk_samples))
+        if ai.chunks:
+            rows = max(ai.chunks[0], rows // ai.chunks[0] * ai.chunks[0])
+        sens = self.sensitivity[cols]
+        all_cols = cols == list(range(ai.shape[1]))
+        for start in range(0, self.n_samples, rows):
+            stop = min(start + rows, self.n_samples)
+            try:
+                raw = ai[start:stop] if all_cols or len(cols) > 1 else ai[start:stop, cols[0]][:, None]
+            except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage
+                raise SessionFileError(f"{self.path}: cannot read /ai rows {start}-{stop} "
+                                       f"({type(exc).__name__}: {str(exc)[:100]})") from None
+            block = np.asarray(raw, dtype=float)
+            if not all_cols and block.shape[1] != len(cols):
+                block = block[:, cols]
+            yield start, block / sens
+
     def json_attr(self, key: str, default=None):
         raw = self.attrs.get(key)
         if raw is None:

@@ -1,0 +1,194 @@
+"""Figures of an analysed session (PNG) and the PDF report: one page per figure.
+
+Every figure carries the session's metadata as its super-title (file, backend, track
+class, speed, seed, duration, status, creation time), on the PNG and on the PDF page alike.
+Multi-session figures overlay the sessions (e.g. with and without the traction rod, as the
+paper's Figure 8b) and end with a table of their key figures.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+F_PLOT_HZ = (0.5, 100.0)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def session_title(summary: dict) -> str:
+    s = summary["session"]
+    rod = summary.get("model", {}).get("options", {}).get("traction_rod")
+    rod_txt = "" if rod is None else (", traction rod" if rod else ", no traction rod")
+    return (f"{Path(summary['file']).name}: {s.get('backend', '?')} rig, FRA class {s.get('track_class')}, "
+            f"{s.get('speed_kmh_full_scale', float('nan')):g} km/h full scale, seed {s.get('seed')}{rod_txt}\n"
+            f"{summary['duration_s']:.1f} s at {summary['sample_rate_hz']:g} Hz, status {summary['status']}, "
+            f"recorded {s.get('created_utc', '?')}")
+
+
+def _label(summary: dict) -> str:
+    s = summary["session"]
+    rod = summary.get("model", {}).get("options", {}).get("traction_rod")
+    rod_txt = "" if rod is None else (" rod" if rod else " no rod")
+    return f"{Path(summary['file']).stem} (class {s.get('track_class')}, {s.get('speed_kmh_full_scale', 0):g} km/h{rod_txt})"
+
+
+def _sel(f: np.ndarray) -> np.ndarray:
+    return (f >= F_PLOT_HZ[0]) & (f <= F_PLOT_HZ[1])
+
+
+def _psd_figure(result, name: str):
+    plt = _plt()
+    s, f = result.summary, result.f
+    sel = _sel(f)
+    fig, ax = plt.subplots(figsize=(8.27, 5.5))
+    ax.loglog(f[sel], result.psd[name][sel], label="measured (Welch)", color="C0")
+    unit = s["channels"][name]["unit"]
+    title = f"PSD of {name}"
+    if name in result.predicted:
+        ax.loglog(f[sel], result.predicted[name][sel], label="scale model, measured drive", color="C3", lw=1.2)
+        cmp = s["model_comparison"][name]
+        ax.axvspan(*cmp["band_hz"], color="C2", alpha=0.06, label="comparison band")
+        title += f": {cmp['mean_abs_db_error']:.2f} dB mean |error| {cmp['band_hz'][0]:g}-{cmp['band_hz'][1]:g} Hz"
+    for k, fa in enumerate(s["bogie_base_anti_peaks_hz"]):
+        ax.axvline(fa, color="0.55", ls=":", lw=0.8, label="bogie-base anti-peaks" if k == 0 else None)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel(f"PSD ({unit})²/Hz")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _drives_figure(result, drives: list[str]):
+    plt = _plt()
+    f = result.f
+    sel = _sel(f)
+    fig, ax = plt.subplots(figsize=(8.27, 5.5))
+    for n in drives:
+        ax.semilogy(f[sel], result.psd[n][sel], label=n, lw=1)
+    ax.set_title("PSD of the drive loopbacks", fontsize=9)
+    ax.set_xlabel("frequency (Hz)")
+    unit = result.summary["channels"][drives[0]]["unit"]
+    ax.set_ylabel(f"PSD ({unit})²/Hz")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _frf_figure(result, resp: str):
+    plt = _plt()
+    f = result.f
+    sel = _sel(f)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8.27, 6.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    unit = None
+    for (r, d), (H, coh) in result.frf.items():
+        if r != resp:
+            continue
+        unit = result.summary["frf"][f"{r}/{d}"]["unit"]
+        ax1.loglog(f[sel], np.abs(H[sel]), label=f"from {d}", lw=1)
+        ax2.semilogx(f[sel], coh[sel], lw=1)
+    for fa in result.summary["bogie_base_anti_peaks_hz"]:
+        ax1.axvline(fa, color="0.55", ls=":", lw=0.8)
+    ax1.set_title(f"H1 FRF and coherence: {resp} from each drive loopback (single input)", fontsize=9)
+    ax1.set_ylabel(f"|H1| {unit}")
+    ax1.grid(True, which="both", alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.set_ylim(0, 1.02)
+    ax2.set_ylabel("coherence")
+    ax2.set_xlabel("frequency (Hz)")
+    ax2.grid(True, which="both", alpha=0.3)
+    return fig
+
+
+def session_figures(result) -> list[tuple[str, object]]:
+    """[(file stem, matplotlib Figure)] for one :class:`rig.analyze_session.SessionResult`."""
+    ch = result.summary["channels"]
+    responses = [n for n in result.psd if not ch[n]["location"].startswith("loopback:")]
+    drives = [n for n in result.psd if ch[n]["location"].startswith("loopback:")]
+    figs = [(f"psd_{n}", _psd_figure(result, n)) for n in responses]
+    if drives:
+        figs.append(("psd_drives", _drives_figure(result, drives)))
+    for n in responses:
+        if any(r == n for r, _ in result.frf):
+            figs.append((f"frf_{n}", _frf_figure(result, n)))
+    return figs
+
+
+def comparison_figures(results: list, stems: list[str]) -> list[tuple[str, object]]:
+    """Overlays of the sessions' PSDs per common response channel and the key-figure table."""
+    from rig.analyze_session import key_figures
+
+    plt = _plt()
+    common = [n for n in results[0].psd if all(n in r.psd for r in results)
+              and not results[0].summary["channels"][n]["location"].startswith("loopback:")]
+    figs = []
+    for n in common:
+        fig, ax = plt.subplots(figsize=(8.27, 5.5))
+        for k, r in enumerate(results):
+            sel = _sel(r.f)
+            ax.loglog(r.f[sel], r.psd[n][sel], color=f"C{k}", lw=1, label=_label(r.summary))
+            if n in r.predicted:
+                ax.loglog(r.f[sel], r.predicted[n][sel], color=f"C{k}", lw=0.8, ls="--")
+        ax.set_title(f"PSD of {n}: measured (solid), scale model from measured drive (dashed)", fontsize=9)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel(f"PSD ({results[0].summary['channels'][n]['unit']})²/Hz")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+        figs.append((f"overlay_psd_{n}", fig))
+    rows = [key_figures(r.summary) for r in results]
+    cols = ["session", "rod", "class", "km/h", "rms", "a_w", "N_MVz", "dB err", "peaks (Hz)"]
+
+    def fmt(v, spec):
+        return "-" if v is None else format(v, spec)
+
+    cells = [[stem, {True: "yes", False: "no"}.get(r["traction_rod"], "-"), fmt(r["track_class"], "d"),
+              fmt(r["speed_kmh_full_scale"], "g"), fmt(r["rms"], ".4g"), fmt(r["a_w"], ".4f"),
+              fmt(r["N_MVz"], ".3f"), fmt(r["mean_abs_db_error"], ".2f"),
+              " ".join(f"{p:.2f}" for p in (r["peak_frequencies_hz"] or []))] for stem, r in zip(stems, rows)]
+    fig, ax = plt.subplots(figsize=(8.27, 1.6 + 0.35 * len(rows)))
+    ax.axis("off")
+    table = ax.table(cellText=cells, colLabels=cols, loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(7)
+    table.scale(1, 1.4)
+    ax.set_title(f"Key figures ({rows[0]['comfort_channel'] or 'no comfort channel'}; a_w, N_MVz at full scale)",
+                 fontsize=9)
+    figs.append(("comparison_table", fig))
+    return figs
+
+
+def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | None, png: bool = True,
+                  pdf: Path | None = None) -> dict:
+    """Save each figure as ``folder/<stem>.png`` and/or as one page of ``pdf``; closes them.
+
+    The super-title is the session metadata (``summary``) or, for comparisons, a list of
+    the sessions. Returns {"png": [paths], "pdf": path or None}."""
+    plt = _plt()
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    title = session_title(summary) if summary else "Comparison of sessions"
+    written = []
+    pages = PdfPages(pdf, metadata={"Title": title.replace("\n", " — "), "Creator": "rig analyze"}) if pdf else None
+    try:
+        for stem, fig in figs:
+            fig.suptitle(title, fontsize=7.5)
+            fig.tight_layout(rect=(0, 0, 1, 0.93))
+            if png:
+                path = Path(folder) / f"{stem}.png"
+                fig.savefig(path, dpi=110)
+                written.append(str(path))
+            if pages is not None:
+                pages.savefig(fig)
+            plt.close(fig)
+    finally:
+        if pages is not None:
+            pages.close()
+    return {"png": written, "pdf": str(pdf) if pdf else None}
