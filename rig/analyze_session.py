@@ -149,7 +149,7 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
                 "peak_magnitude_hz": float(f[sel][np.argmax(np.abs(H[sel]))])}
 
     model = _model_from_file(sf)
-    comparison = {}
+    comparison, not_compared = {}, {}
     newton_per_volt = float(sf.attrs.get("newton_per_volt", np.nan))
     warnings = []
     if sorted(drives) == [0, 1] and np.isfinite(newton_per_volt):
@@ -157,13 +157,20 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
         force_csd = S[:, idx][:, :, idx] * newton_per_volt**2
         compared = [k for k in responses if sf.locations[cols[k]] in model.outputs]
         if compared:
-            pred = model.psd_from_forces(f, force_csd, [sf.locations[cols[k]] for k in compared])
+            # DC excluded: without the traction rod the model has a free rigid-body mode (singular at 0 Hz)
+            pred = np.full((f.size, len(compared)), np.nan)
+            pos = f > 0
+            pred[pos] = model.psd_from_forces(f[pos], force_csd[pos], [sf.locations[cols[k]] for k in compared])
             for j, k in enumerate(compared):
-                result.predicted[names[k]] = pred[:, j]
-                comparison[names[k]] = {"band_hz": [float(x) for x in options.band_hz],
-                                        "prediction": "scale model from measured drive CSD",
-                                        "mean_abs_db_error": mean_abs_db_error(f, P[:, k], pred[:, j],
-                                                                               options.band_hz)}
+                entry = {"band_hz": [float(x) for x in options.band_hz],
+                         "prediction": "scale model from measured drive CSD"}
+                try:
+                    entry["mean_abs_db_error"] = mean_abs_db_error(f, P[:, k], pred[:, j], options.band_hz)
+                    result.predicted[names[k]] = pred[:, j]
+                except ValueError:  # e.g. bogie x without the traction rod: the model predicts no response
+                    not_compared[names[k]] = "the model predicts no response of this channel to the drive in the band"
+                    continue
+                comparison[names[k]] = entry
     else:
         warnings.append("no model comparison: the file lacks both drive loopbacks or newton_per_volt")
 
@@ -192,6 +199,7 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
                   "boundary": None, "padded": False, "n_segments": acc.n_segments,
                   "estimator": "streamed over the file; equals scipy.signal.welch / csd with these parameters"},
         "channels": channels, "frf": frf_summary, "model_comparison": comparison,
+        "model_comparison_skipped": not_compared,
         "model": model.describe(), "bogie_delay_s": delay_s,
         "bogie_base_anti_peaks_hz": bogie_base_anti_peaks_hz(delay_s, 50.0),
         "comfort_full_scale": comfort,

@@ -180,7 +180,7 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
     try:
         for stem, fig in figs:
             fig.suptitle(title, fontsize=7.5)
-            fig.tight_layout(rect=(0, 0, 1, 0.93))
+            fig.subplots_adjust(left=0.1, right=0.97, bottom=0.1, top=0.86, hspace=0.12)
             if png:
                 path = Path(folder) / f"{stem}.png"
                 fig.savefig(path, dpi=110)
