@@ -35,10 +35,7 @@ def default_out(files: list[str]) -> Path:
 def run(args) -> int:
     import math
 
-    from analysis.spectra import WelchParams
-    from rig.analyze_session import AnalysisOptions, analyze_files
     from rig.cli import UsageError
-    from rig.session_file import SessionFileError
 
     if args.nperseg < 16:
         raise UsageError(f"--nperseg {args.nperseg}: must be at least 16")
@@ -48,6 +45,10 @@ def run(args) -> int:
     out = Path(args.out) if args.out else default_out(args.files)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
+    from analysis.spectra import WelchParams
+    from rig.analyze_session import AnalysisOptions, analyze_files
+    from rig.session_file import SessionFileError
+
     options = AnalysisOptions(welch=WelchParams(nperseg=args.nperseg), band_hz=(lo, hi),
                               channels=tuple(args.channels) if args.channels else None)
     try:

@@ -176,7 +176,7 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
 
     title = session_title(summary) if summary else "Comparison of sessions"
     written = []
-    pages = PdfPages(pdf, metadata={"Title": title.replace("\n", " — "), "Creator": "rig analyze"}) if pdf else None
+    pages = PdfPages(pdf, metadata={"Title": title.replace("\n", " - "), "Creator": "rig analyze"}) if pdf else None
     try:
         for stem, fig in figs:
             fig.suptitle(title, fontsize=7.5)

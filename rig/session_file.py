@@ -116,11 +116,12 @@ def open_session(path: str | Path) -> SessionFile:
         raise SessionFileError(f"{p}: is a directory, not a session file")
     try:
         h5 = h5py.File(p, "r", libver="latest", swmr=True)
-    except OSError:
+    except (OSError, RuntimeError, ValueError):
         try:
             h5 = h5py.File(p, "r")
-        except OSError as exc:
-            raise SessionFileError(f"{p}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]})") from None
+        except (OSError, RuntimeError, ValueError) as exc:  # h5py raises RuntimeError on a damaged superblock
+            first = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+            raise SessionFileError(f"{p}: not a readable HDF5 file ({first})") from None
     try:
         return _validate(p, h5)
     except SessionFileError:
