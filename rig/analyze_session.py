@@ -304,7 +304,7 @@ def analyze_files(paths: list[str | Path], out_dir: str | Path, options: Analysi
             final = _rewrite_paths(results[0].summary, stage, out)
             (stage / "summary.json").write_text(json.dumps(final, indent=2))
         else:
-            from rig.report import comparison_figures, write_figures
+            from rig.report import comparison_figures, comparison_title, write_figures
 
             stems = _unique_stems(paths)
             for stem, r in zip(stems, results):
@@ -316,7 +316,8 @@ def analyze_files(paths: list[str | Path], out_dir: str | Path, options: Analysi
             _write_comparison_csv(stage / "comparison.csv", rows)
             if figures or report:
                 written = write_figures(comparison_figures(results, stems), stage, None, png=figures,
-                                        pdf=stage / "comparison.pdf" if report else None)
+                                        pdf=stage / "comparison.pdf" if report else None,
+                                        title=comparison_title(results))
                 final["figures"], final["report"] = written["png"], written["pdf"]
             final = _rewrite_paths(final, stage, out)
             (stage / "comparison.json").write_text(json.dumps(final, indent=2))

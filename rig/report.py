@@ -153,9 +153,10 @@ def comparison_figures(results: list, stems: list[str]) -> list[tuple[str, objec
               fmt(r["speed_kmh_full_scale"], "g"), fmt(r["rms"], ".4g"), fmt(r["a_w"], ".4f"),
               fmt(r["N_MVz"], ".3f"), fmt(r["mean_abs_db_error"], ".2f"),
               " ".join(f"{p:.2f}" for p in (r["peak_frequencies_hz"] or []))] for stem, r in zip(stems, rows)]
-    fig, ax = plt.subplots(figsize=(8.27, 1.6 + 0.35 * len(rows)))
+    fig, ax = plt.subplots(figsize=(8.27, 3.0 + 0.35 * len(rows)))
     ax.axis("off")
-    table = ax.table(cellText=cells, colLabels=cols, loc="center", cellLoc="center")
+    widths = [0.16, 0.06, 0.06, 0.07, 0.1, 0.09, 0.09, 0.08, 0.22]
+    table = ax.table(cellText=cells, colLabels=cols, loc="center", cellLoc="center", colWidths=widths)
     table.auto_set_font_size(False)
     table.set_fontsize(7)
     table.scale(1, 1.4)
@@ -165,8 +166,13 @@ def comparison_figures(results: list, stems: list[str]) -> list[tuple[str, objec
     return figs
 
 
+def comparison_title(results: list) -> str:
+    names = ", ".join(Path(r.summary["file"]).name for r in results)
+    return f"Comparison of {len(results)} sessions: {names}"[:200]
+
+
 def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | None, png: bool = True,
-                  pdf: Path | None = None) -> dict:
+                  pdf: Path | None = None, title: str | None = None) -> dict:
     """Save each figure as ``folder/<stem>.png`` and/or as one page of ``pdf``; closes them.
 
     The super-title is the session metadata (``summary``) or, for comparisons, a list of
@@ -174,7 +180,7 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
     plt = _plt()
     from matplotlib.backends.backend_pdf import PdfPages
 
-    title = session_title(summary) if summary else "Comparison of sessions"
+    title = title or (session_title(summary) if summary else "Comparison of sessions")
     written = []
     pages = PdfPages(pdf, metadata={"Title": title.replace("\n", " - "), "Creator": "rig analyze"}) if pdf else None
     try:
