@@ -134,3 +134,17 @@ def test_chunk_size_does_not_change_the_result(default_session_file):
         np.testing.assert_allclose(b.psd[name], a.psd[name], rtol=1e-10)
     assert b.summary["comfort_full_scale"]["N_MVz"] == pytest.approx(a.summary["comfort_full_scale"]["N_MVz"],
                                                                      rel=1e-12)
+
+
+def test_channel_selection_keeps_the_drives(default_session_file, tmp_path):
+    from rig.analyze_session import AnalysisOptions, analyze_files
+
+    summary = analyze_files([default_session_file], tmp_path / "sel", AnalysisOptions(channels=("bogie_front_z",)),
+                            figures=False, exports=True, report=False)
+    assert list(summary["channels"]) == ["bogie_front_z", "drive_front_loopback", "drive_rear_loopback"]
+    _, psd, _ = read_psd_csv(tmp_path / "sel" / "psd.csv")
+    assert list(psd) == list(summary["channels"])
+    assert list(summary["model_comparison"]) == ["bogie_front_z"]
+    assert summary["comfort_full_scale"] is None  # the carbody channel was not selected
+    assert sorted(summary["frf"]) == ["bogie_front_z/drive_front_loopback", "bogie_front_z/drive_rear_loopback"]
+    assert not list((tmp_path / "sel").glob("*.png"))
