@@ -229,8 +229,13 @@ def _write_one(result: SessionResult, folder: Path, figures: bool, exports: bool
     if exports:
         from rig.exports import write_psd_csv, write_uff_frf, write_uff_psd
 
-        s["exports"] = [write_psd_csv(folder / "psd.csv", result),
-                        write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
+        s["exports"] = [write_psd_csv(folder / "psd.csv", result)]
+        try:
+            import pyuff  # noqa: F401 - a dependency, but keep the analysis usable without it
+        except ImportError:
+            s["warnings"].append("pyuff is not installed: the UFF 58 exports were skipped")
+        else:
+            s["exports"] += [write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
     if figures or report:
         from rig.report import session_figures, write_figures
 
