@@ -11,18 +11,29 @@ import pytest
 from rig.config import default_path
 
 
+def _run_rig(*args):
+    """``python -m rig ARGS`` in a subprocess with the project on PYTHONPATH (for module-scoped fixtures)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "rig", *map(str, args)], env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
 @pytest.fixture(scope="module")
 def no_rod_cut_short(tmp_path_factory):
     """A session without the traction rod (rig TOML [model] traction_rod = false), then cut short."""
-    from conftest import run_rig
-
     d = tmp_path_factory.mktemp("norod")
     rig_toml = d / "rig.toml"
     base = default_path("sim-rig.toml").read_text()
     assert "traction_rod = true" in base
     rig_toml.write_text(base.replace("traction_rod = true", "traction_rod = false"))
     path = d / "norod.h5"
-    proc = run_rig("run", "--rig", rig_toml, "--duration", "30", "--out", path, "--no-plot")
+    proc = _run_rig("run", "--rig", rig_toml, "--duration", "30", "--out", path, "--no-plot")
     assert proc.returncode == 0, proc.stderr
     with h5py.File(path, "r+") as f:  # what a crash leaves: status still "recording", fewer samples
         n = 40_000

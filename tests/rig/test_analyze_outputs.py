@@ -16,12 +16,23 @@ from analysis.spectra import WelchParams, h1_frf
 from rig.exports import read_psd_csv, read_uff
 
 
+def _run_rig(*args):
+    """``python -m rig ARGS`` in a subprocess with the project on PYTHONPATH (for module-scoped fixtures)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "rig", *map(str, args)], env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
 @pytest.fixture(scope="module")
 def analysed(default_session_file, tmp_path_factory):
-    from conftest import run_rig
-
     out = tmp_path_factory.mktemp("analysed") / "out"
-    proc = run_rig("analyze", default_session_file, "--out", out, "--nperseg", "4096")
+    proc = _run_rig("analyze", default_session_file, "--out", out, "--nperseg", "4096")
     assert proc.returncode == 0, proc.stderr
     return out, json.loads((out / "summary.json").read_text()), proc
 
