@@ -108,17 +108,20 @@ def _text(value) -> str:
 
 
 def open_session(path: str | Path) -> SessionFile:
-    """Open and validate; works on files being recorded (SWMR) and on cut-short files."""
+    """Open and validate; works on files being recorded (SWMR) and on cut-short files.
+
+    Files are opened with ``locking=False``: a reader holding an HDF5 file lock would make
+    the recorder's final re-open (to write ``status``) fail while a session is recorded."""
     p = Path(path)
     if not p.exists():
         raise SessionFileError(f"{p}: file not found")
     if p.is_dir():
         raise SessionFileError(f"{p}: is a directory, not a session file")
     try:
-        h5 = h5py.File(p, "r", libver="latest", swmr=True)
+        h5 = h5py.File(p, "r", libver="latest", swmr=True, locking=False)
     except (OSError, RuntimeError, ValueError):
         try:
-            h5 = h5py.File(p, "r")
+            h5 = h5py.File(p, "r", locking=False)
         except (OSError, RuntimeError, ValueError) as exc:  # h5py raises RuntimeError on a damaged superblock
             first = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
             raise SessionFileError(f"{p}: not a readable HDF5 file ({first})") from None
