@@ -62,3 +62,13 @@ def _v(v):
 def test_override_is_validated():
     with pytest.raises(ConfigError, match="track_class"):
         load_config(overrides={"excitation.track_class": 0})
+
+
+@pytest.mark.parametrize("name", ["sim-rig.toml", "bmcm-rig.toml", "ni-rig.toml"])
+def test_example_rigs_load(name):
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "examples"
+    cfg = load_config(root / name, root / "session.toml")
+    assert cfg.rig.backend == {"sim-rig.toml": "sim", "bmcm-rig.toml": "bmcm", "ni-rig.toml": "nidaqmx"}[name]
+    assert len(cfg.loopback_channels) == 2 and cfg.response_channels
