@@ -1,0 +1,107 @@
+"""[session_realtime_factor] ``rig run`` end to end on the simulated rig.
+
+In process, as ``rig run`` does it: :func:`rig.config.load_config` (packaged defaults,
+duration overridden), :func:`rig.runner.prepare` and :func:`rig.runner.run_prepared` to a
+temporary file — excitation synthesis, the twin (virtual clock), safety checks, the HDF5
+recorder (SWMR, flushed every block) and the live bus, drained at 30 Hz by a consumer
+thread as a viewer would. Value: recorded rig seconds per wall second of ``run_prepared``.
+
+Baseline, same run: the excitation and the twin alone (``Excitation.block`` +
+``ZohPlant.step_block`` over the same samples and block size, one thread, no file); the
+ratio session / baseline is the share of the bare simulation speed the whole session
+keeps. Full mode also times the CLI (``python -m rig run --no-plot``) in a subprocess,
+start-up included, for context.
+"""
+from __future__ import annotations
+
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from bench.common import child_env, met, record, run_measured
+
+KEY = "session_realtime_factor"
+FIGURE = "rig run end to end on the simulated rig (excitation, twin, recording, live bus)"
+TARGET = 50.0
+
+
+def _bare_sim_s(cfg) -> float:
+    """Wall seconds for the excitation + twin plant alone over the session's samples."""
+    from rig.setup import excitation_spec, newton_per_volt, scale_model
+    from signals.drive import Excitation
+    from sim_backend.backend import model_state_space
+    from sim_backend.plant import ZohPlant
+
+    model = scale_model(cfg)
+    excitation = Excitation(excitation_spec(cfg, model))
+    plant = ZohPlant(*model_state_space(model, [c.location for c in cfg.response_channels], newton_per_volt(cfg)),
+                     1.0 / cfg.session.sample_rate_hz)
+    block = cfg.session.block_size
+    t0 = time.perf_counter()
+    for start in range(0, cfg.n_samples, block):
+        _, volts = excitation.block(start, min(block, cfg.n_samples - start))
+        plant.step_block(volts)
+    return time.perf_counter() - t0
+
+
+def session_once(duration_s: float, out: Path) -> dict:
+    """One in-process session; returns wall time, status and live-bus statistics."""
+    from rig.config import load_config
+    from rig.runner import prepare, run_prepared
+
+    cfg = load_config(None, None, {"session.duration_s": float(duration_s)})
+    prepared = prepare(cfg, out)
+    stop = threading.Event()
+    drained = [0]
+
+    def viewer() -> None:
+        while not stop.wait(1 / 30):
+            drained[0] += len(prepared.live_bus.drain())
+
+    thread = threading.Thread(target=viewer, daemon=True)
+    thread.start()
+    t0 = time.perf_counter()
+    try:
+        result = run_prepared(prepared, progress=False)
+    finally:
+        wall = time.perf_counter() - t0
+        stop.set()
+        thread.join(1.0)
+    return {"wall_s": wall, "status": result.status, "abort_reason": result.abort_reason,
+            "n_samples": result.n_samples, "rig_s": result.n_samples / cfg.session.sample_rate_hz,
+            "bus_blocks_drained": drained[0], "bus_blocks_dropped": prepared.live_bus.dropped,
+            "file_mb": out.stat().st_size / 1e6, "cfg": cfg}
+
+
+def run(quick: bool = False) -> list[dict]:
+    duration_s, repeats = (20.0, 1) if quick else (120.0, 2)
+    with tempfile.TemporaryDirectory(prefix="bench-session-") as tmp:
+        best = None
+        for i in range(repeats):
+            res = session_once(duration_s, Path(tmp) / f"s{i}.h5")
+            if res["status"] != "completed":
+                raise RuntimeError(f"session aborted: {res['abort_reason']}")
+            if best is None or res["wall_s"] < best["wall_s"]:
+                best = res
+        bare_s = min(_bare_sim_s(best["cfg"]) for _ in range(repeats))
+        cli = None
+        if not quick:
+            cli = run_measured([sys.executable, "-m", "rig", "run", "--duration", str(duration_s), "--no-plot",
+                                "--out", str(Path(tmp) / "cli.h5")], env=child_env(), timeout_s=600)
+    rtf = best["rig_s"] / best["wall_s"]
+    bare_rtf = best["rig_s"] / bare_s
+    notes = (f"{duration_s:g} s session at {best['cfg'].session.sample_rate_hz:g} Hz, block "
+             f"{best['cfg'].session.block_size}, best of {repeats}; {best['file_mb']:.1f} MB written; live bus drained "
+             f"{best['bus_blocks_drained']} blocks, dropped {best['bus_blocks_dropped']}")
+    extra = {"duration_s": duration_s, "wall_s": best["wall_s"], "file_mb": best["file_mb"],
+             "bus_blocks_drained": best["bus_blocks_drained"], "bus_blocks_dropped": best["bus_blocks_dropped"]}
+    if cli is not None:
+        extra.update(cli_wall_s=cli["wall_s"], cli_returncode=cli["returncode"], cli_peak_rss_mb=cli["peak_rss_mb"])
+        notes += f"; CLI subprocess (start-up included): {cli['wall_s']:.2f} s wall, {duration_s / cli['wall_s']:.0f}x"
+    if quick:
+        notes += "; --quick: 20 s session"
+    return [record(KEY, FIGURE, rtf, "rig s / wall s", "excitation + twin plant alone (same samples, one thread)",
+                   bare_rtf, "rig s / wall s", rtf / bare_rtf, "session / bare simulation", f">= {TARGET:g}",
+                   met(rtf, ">=", TARGET), notes, quick, **extra)]
