@@ -11,8 +11,10 @@ memory and calls ``scipy.signal.welch`` on every channel (the same segment lengt
 ``rig analyze``'s default, 8192). "Memory independent of file size" is judged by the
 ratio of the analyzer's peak RSS at the two largest sizes measured (file-size ratio 4).
 
-A size is skipped (and said so) if the smaller run projects a peak RSS beyond half of the
-memory available, so the benchmark cannot push a shared machine into swapping.
+A run (analyzer or baseline) at a size is skipped, and said so, if the previous size
+projects (linearly) a peak RSS beyond half of the free memory, so the benchmark cannot push
+a shared machine into swapping; the baseline then reports its figures at the largest size
+it ran at (its throughput hardly depends on size).
 """
 from __future__ import annotations
 
@@ -47,17 +49,12 @@ def generator():
     return generate
 
 
-def _measure(path: Path, out_dir: Path) -> tuple[dict, dict]:
-    env = child_env()
-    analyzer = run_measured([sys.executable, "-m", "rig", "analyze", str(path), "--out", str(out_dir)], env=env,
-                            timeout_s=3600)
-    if analyzer["returncode"] != 0:
-        raise RuntimeError(f"rig analyze {path.name} exited {analyzer['returncode']}: "
-                           f"{analyzer['stderr'].strip().splitlines()[-1:] or ''}")
-    baseline = run_measured([sys.executable, "-c", BASELINE_SCRIPT, str(path)], env=env, timeout_s=3600)
-    if baseline["returncode"] != 0:
-        raise RuntimeError(f"baseline on {path.name} exited {baseline['returncode']}: {baseline['stderr'][-300:]}")
-    return analyzer, baseline
+def _analyzer_cmd(path: Path, out_dir: Path) -> list[str]:
+    return [sys.executable, "-m", "rig", "analyze", str(path), "--out", str(out_dir)]
+
+
+def _baseline_cmd(path: Path) -> list[str]:
+    return [sys.executable, "-c", BASELINE_SCRIPT, str(path)]
 
 
 def _available_mb() -> float:
@@ -66,60 +63,86 @@ def _available_mb() -> float:
     return psutil.virtual_memory().available / MB
 
 
+def _fits(history: list[dict], size_mb: float) -> tuple[bool, float]:
+    """Whether a run at ``size_mb`` projects (linearly from the last one) within half the free memory."""
+    if not history:
+        return True, 0.0
+    last = history[-1]
+    projected = last["peak_rss_mb"] * size_mb / last["file_mb"]
+    return projected <= 0.5 * _available_mb() or projected <= 1.5 * last["peak_rss_mb"], projected
+
+
+def _checked(proc: dict, what: str) -> dict:
+    if proc["returncode"] != 0:
+        tail = proc["stderr"].strip().splitlines()[-1:] or [""]
+        raise RuntimeError(f"{what} exited {proc['returncode']}: {tail[0][:200]}")
+    return proc
+
+
 def run(quick: bool = False) -> list[dict]:
     large_mb = 80.0 if quick else 2000.0
     sizes = [large_mb / SIZE_RATIO**k for k in ((1, 0) if quick else (2, 1, 0))]
     gen = generator()
-    runs = []
-    skipped = ""
+    env = child_env()
+    analyzer_runs: list[dict] = []
+    baseline_runs: list[dict] = []
+    skipped: list[str] = []
     with tempfile.TemporaryDirectory(prefix="bench-analyze-") as tmp:
         for size in sizes:
-            if runs:
-                prev = runs[-1]
-                per_mb = max(prev["analyzer"]["peak_rss_mb"], prev["baseline"]["peak_rss_mb"]) / prev["file_mb"]
-                projected = per_mb * size
-                if projected > 0.5 * _available_mb() and projected > 2 * prev["analyzer"]["peak_rss_mb"]:
-                    skipped = (f"{size:g} MB skipped: projected peak RSS {projected:.0f} MB > half of the "
-                               f"{_available_mb():.0f} MB available")
-                    break
+            run_analyzer, proj_a = _fits(analyzer_runs, size)
+            run_baseline, proj_b = _fits(baseline_runs, size)
+            if not run_analyzer:
+                skipped.append(f"analyzer at {size:g} MB skipped (projected peak RSS {proj_a:.0f} MB > half of the "
+                               f"{_available_mb():.0f} MB free)")
+                break
             path = Path(tmp) / f"session-{int(size)}mb.h5"
             facts = gen(path, size)
-            analyzer, baseline = _measure(path, Path(tmp) / f"analysis-{int(size)}mb")
-            runs.append({"file_mb": path.stat().st_size / MB, "n_samples": facts["n_samples"],
-                         "duration_h": facts["duration_s"] / 3600, "generate_s": facts["wall_s"],
-                         "analyzer": analyzer, "baseline": baseline})
+            file_mb = path.stat().st_size / MB
+            common = {"file_mb": file_mb, "n_samples": facts["n_samples"], "duration_h": facts["duration_s"] / 3600,
+                      "generate_s": facts["wall_s"]}
+            a = _checked(run_measured(_analyzer_cmd(path, Path(tmp) / f"an-{int(size)}"), env=env, timeout_s=3600),
+                         f"rig analyze {path.name}")
+            analyzer_runs.append({**common, "wall_s": a["wall_s"], "peak_rss_mb": a["peak_rss_mb"]})
+            if run_baseline:
+                b = _checked(run_measured(_baseline_cmd(path), env=env, timeout_s=3600), f"baseline on {path.name}")
+                baseline_runs.append({**common, "wall_s": b["wall_s"], "peak_rss_mb": b["peak_rss_mb"]})
+            else:
+                skipped.append(f"baseline at {size:g} MB skipped (projected peak RSS {proj_b:.0f} MB > half of the "
+                               f"{_available_mb():.0f} MB free): baseline figures from {baseline_runs[-1]['file_mb']:.0f} MB")
             path.unlink()
-    big = runs[-1]
-    a, b = big["analyzer"], big["baseline"]
-    mbps, base_mbps = big["file_mb"] / a["wall_s"], big["file_mb"] / b["wall_s"]
-    per_size = [{"file_mb": r["file_mb"], "n_samples": r["n_samples"], "duration_h": r["duration_h"],
-                 "generate_s": r["generate_s"], "analyzer_wall_s": r["analyzer"]["wall_s"],
-                 "analyzer_peak_rss_mb": r["analyzer"]["peak_rss_mb"], "baseline_wall_s": r["baseline"]["wall_s"],
-                 "baseline_peak_rss_mb": r["baseline"]["peak_rss_mb"]} for r in runs]
-    label = f"{big['file_mb']:.0f} MB session ({big['duration_h']:.2f} h at 2 kHz, generated)"
+    a, b = analyzer_runs[-1], baseline_runs[-1]
+    mbps, base_mbps = a["file_mb"] / a["wall_s"], b["file_mb"] / b["wall_s"]
+    label = f"{a['file_mb']:.0f} MB session ({a['duration_h']:.2f} h at 2 kHz, generated)"
     if quick:
         label += "; --quick: 80 MB instead of 2 GB"
     if skipped:
-        label += "; " + skipped
+        label += "; " + "; ".join(skipped)
     notes_speed = f"{label}; start-up and figures included; analyzer {a['wall_s']:.1f} s, baseline {b['wall_s']:.1f} s"
-    if len(runs) >= 2:
-        small, large = runs[-2], runs[-1]
-        growth = large["analyzer"]["peak_rss_mb"] / small["analyzer"]["peak_rss_mb"]
+    # RSS against the baseline at the largest size both ran at
+    both = [x for x in analyzer_runs if any(abs(x["file_mb"] - y["file_mb"]) < 1e-6 for y in baseline_runs)]
+    same_a = both[-1]
+    same_b = [y for y in baseline_runs if abs(y["file_mb"] - same_a["file_mb"]) < 1e-6][0]
+    if len(analyzer_runs) >= 2:
+        small, large = analyzer_runs[-2], analyzer_runs[-1]
+        growth = large["peak_rss_mb"] / small["peak_rss_mb"]
         file_ratio = large["file_mb"] / small["file_mb"]
         rss_met = growth <= RSS_GROWTH_LIMIT
-        notes_rss = (f"{label}; peak RSS " + ", ".join(f"{r['analyzer']['peak_rss_mb']:.0f} MB at {r['file_mb']:.0f} MB"
-                                                       for r in runs)
+        notes_rss = (f"{label}; analyzer peak RSS "
+                     + ", ".join(f"{r['peak_rss_mb']:.0f} MB at {r['file_mb']:.0f} MB" for r in analyzer_runs)
                      + f": x{growth:.2f} for a x{file_ratio:.1f} larger file")
     else:
         growth, file_ratio, rss_met = None, None, None
         notes_rss = f"{label}; only one size measured"
+    if same_a is not a:
+        notes_rss += f"; ratio against the baseline at {same_a['file_mb']:.0f} MB (both measured there)"
+    details = {"analyzer_runs": analyzer_runs, "baseline_runs": baseline_runs, "skipped": skipped}
     return [
         record(KEYS[0], "rig analyze throughput", mbps, "MB/s", "whole-dataset read + scipy.signal.welch (subprocess)",
                base_mbps, "MB/s", mbps / base_mbps, "analyzer / baseline", f">= {TARGET_MB_PER_S:g} MB/s",
-               met(mbps, ">=", TARGET_MB_PER_S), notes_speed, quick, sizes=per_size),
+               met(mbps, ">=", TARGET_MB_PER_S), notes_speed, quick, file_mb=a["file_mb"], **details),
         record(KEYS[1], "rig analyze peak resident memory", a["peak_rss_mb"], "MB",
-               "whole-dataset read + scipy.signal.welch (subprocess)", b["peak_rss_mb"], "MB",
-               a["peak_rss_mb"] / b["peak_rss_mb"], "analyzer / baseline at the same size",
+               "whole-dataset read + scipy.signal.welch (subprocess)", same_b["peak_rss_mb"], "MB",
+               same_a["peak_rss_mb"] / same_b["peak_rss_mb"], "analyzer / baseline at the same size",
                f"independent of file size: peak RSS x{SIZE_RATIO} file <= x{RSS_GROWTH_LIMIT:g}", rss_met, notes_rss,
-               quick, rss_growth_ratio=growth, file_size_ratio=file_ratio, sizes=per_size),
+               quick, file_mb=a["file_mb"], rss_growth_ratio=growth, file_size_ratio=file_ratio, **details),
     ]

@@ -72,12 +72,31 @@ def rss_mb() -> float:
     return psutil.Process().memory_info().rss / MB
 
 
+def _hwm_mb(pid: int) -> float:
+    """The process's resident high-water mark (``VmHWM``, MB) from /proc; 0 if unreadable."""
+    try:
+        with open(f"/proc/{pid}/status", "rb") as fh:
+            for line in fh:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) * 1024 / MB
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import psutil
+
+        return psutil.Process(pid).memory_info().rss / MB
+    except Exception:  # noqa: BLE001 - the child may be gone already
+        return 0.0
+
+
 def run_measured(cmd: list[str], timeout_s: float = 1800.0, env: dict | None = None,
-                 cwd: str | Path | None = None) -> dict:
+                 cwd: str | Path | None = None, poll_s: float = 0.01) -> dict:
     """Run ``cmd`` as a child process; returns ``{"returncode", "wall_s", "peak_rss_mb", "stdout", "stderr"}``.
 
-    The peak RSS is the child's own ``ru_maxrss`` from ``os.wait4`` (exact, per child, not
-    polluted by earlier children as ``RUSAGE_CHILDREN`` would be).
+    The peak RSS is the child's own resident high-water mark (``VmHWM`` of its address
+    space after ``exec``), polled every ``poll_s`` — not ``ru_maxrss``, which on Linux also
+    counts the parent's resident size at the ``fork`` (a large benchmark process would set
+    a floor under every child's figure).
     """
     import tempfile
 
@@ -85,20 +104,22 @@ def run_measured(cmd: list[str], timeout_s: float = 1800.0, env: dict | None = N
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env or child_env(), cwd=cwd)
         deadline = t0 + timeout_s
+        peak = 0.0
         while True:
-            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            pid, status, _ = os.wait4(proc.pid, os.WNOHANG)
             if pid:
                 break
+            peak = max(peak, _hwm_mb(proc.pid))
             if time.perf_counter() > deadline:
                 proc.kill()
-                pid, status, usage = os.wait4(proc.pid, 0)
+                pid, status, _ = os.wait4(proc.pid, 0)
                 break
-            time.sleep(0.01)
+            time.sleep(poll_s)
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
         out.seek(0)
         err.seek(0)
-        return {"returncode": proc.returncode, "wall_s": wall, "peak_rss_mb": usage.ru_maxrss * 1024 / MB,
+        return {"returncode": proc.returncode, "wall_s": wall, "peak_rss_mb": peak,
                 "stdout": out.read().decode("utf-8", "replace"), "stderr": err.read().decode("utf-8", "replace")}
 
 

@@ -4,12 +4,13 @@
 
 The file is written by the real :class:`rig.recorder.SessionRecorder` with the root and
 channel attributes :mod:`rig.setup` builds from the packaged default config (so it passes
-:func:`rig.session_file.open_session` like any recorded session). Its content is a genuine
-segment of the simulated rig (default session: excitation, twin, sensor noise, ADC
-quantisation, loopback, all through the simulated backend API), taken after the fade-in
-and repeated until the file reaches the requested size; every repeat gets fresh sensor
-noise. The analyzer's throughput and memory do not depend on the content; repeating
-keeps a 2 GB file to seconds instead of the hours of rig time it represents.
+:func:`rig.session_file.open_session` like any recorded session). Its first ``base_s``
+seconds are a genuine simulated session (excitation, twin, sensor noise, ADC
+quantisation, loopback, all through the simulated backend API; ``/excitation`` there is
+exactly what ``excitation_json`` regenerates); after that the part past the fade-in is
+repeated until the file reaches the requested size, each repeat with fresh sensor noise.
+The analyzer's throughput and memory do not depend on the content; repeating keeps a
+2 GB file to seconds instead of the hours of rig time it represents.
 ``n_samples_planned`` and ``duration_s`` record the length written; the file notes
 ``generator = "bench/gen_session.py"`` so nobody mistakes it for a measurement.
 """
@@ -29,7 +30,7 @@ BYTES_PER_SAMPLE_ESTIMATE = 44  # 5 AI float32 + 2 AO float32 + 2 excitation flo
 
 
 def base_segment(cfg, n_base: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``n_base`` samples of a real simulated session after the fade-in: (ai, ao, z0)."""
+    """The first ``n_base`` samples of a real simulated session: (ai, ao, z0)."""
     from rig.setup import backend_spec, excitation_spec, scale_model
     from signals.drive import Excitation
     from sim_backend.backend import create
@@ -39,19 +40,16 @@ def base_segment(cfg, n_base: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     backend = create(backend_spec(cfg))
     backend.ao.start()
     backend.ai.start()
-    skip = int(round(cfg.session.ramp_s * cfg.session.sample_rate_hz))
     block = cfg.session.block_size * 10
     ai, ao, z0 = [], [], []
     start = 0
-    while start < skip + n_base:
-        n = min(block, skip + n_base - start)
+    while start < n_base:
+        n = min(block, n_base - start)
         z, v = excitation.block(start, n)
         backend.ao.write(v)
-        a = backend.ai.read(n)
-        if start >= skip:
-            ai.append(a)
-            ao.append(v)
-            z0.append(z)
+        ai.append(backend.ai.read(n))
+        ao.append(v)
+        z0.append(z)
         start += n
     backend.close()
     return np.vstack(ai).astype(np.float32), np.vstack(ao).astype(np.float32), np.vstack(z0)
@@ -70,13 +68,15 @@ def generate(out: str | Path, size_mb: float, base_s: float = 60.0, seed: int = 
     fs_guess = 2000.0
     cfg = load_config(None, None, {"session.duration_s": n_target / fs_guess, "session.seed": int(seed)})
     fs = cfg.session.sample_rate_hz
-    n_base = min(n_target, int(base_s * fs))
+    skip = int(round(cfg.session.ramp_s * fs))
+    n_base = min(n_target, max(int(base_s * fs), 2 * skip + 1000))
     ai, ao, z0 = base_segment(cfg, n_base)
     model = scale_model(cfg)
     spec = excitation_spec(cfg, model)
     attrs = file_attributes(cfg, spec, model, {"peak_drive_v": float(np.abs(ao).max())})
     attrs["generator"] = "bench/gen_session.py"
-    attrs["generator_note"] = f"a {n_base / fs:g} s segment of the simulated default session, repeated"
+    attrs["generator_note"] = (f"the first {n_base / fs:g} s are the simulated default session; then samples "
+                               f"{skip}..{n_base - 1} repeated with fresh sensor noise")
     recorder = SessionRecorder(out, attrs, ai_attributes(cfg), list(cfg.daq.ao_channels),
                                chunk_samples=max(cfg.session.block_size, 1000))
     rng = np.random.default_rng([seed, 4242])
@@ -86,11 +86,14 @@ def generate(out: str | Path, size_mb: float, base_s: float = 60.0, seed: int = 
     status = "aborted"
     try:
         recorder.event(0.0, "start", f"{n_target} samples at {fs:g} Hz (generated)")
+        recorder.write_output(0, ao, z0)
+        recorder.write_input(0, ai)
+        written = n_base
         while written < n_target:
-            n = min(n_base, n_target - written)
-            block = ai[:n].copy()
+            n = min(n_base - skip, n_target - written)
+            block = ai[skip:skip + n].copy()
             block[:, sensors] += (noise_v * rng.standard_normal((n, len(sensors)))).astype(np.float32)
-            recorder.write_output(written, ao[:n], z0[:n])
+            recorder.write_output(written, ao[skip:skip + n], z0[skip:skip + n])
             recorder.write_input(written, block)
             written += n
         recorder.event(written / fs, "stop", "completed")
@@ -99,7 +102,7 @@ def generate(out: str | Path, size_mb: float, base_s: float = 60.0, seed: int = 
         recorder.close(status, "" if status == "completed" else "generator failed",
                        {"n_samples_recorded": written, "n_samples_planned": written, "duration_s": written / fs})
     return {"path": str(out), "n_samples": written, "duration_s": written / fs, "size_mb": out.stat().st_size / 1e6,
-            "base_segment_s": n_base / fs, "wall_s": time.perf_counter() - t0}
+            "base_segment_s": n_base / fs, "repeat_from_sample": skip, "wall_s": time.perf_counter() - t0}
 
 
 def main(argv: list[str] | None = None) -> int:
