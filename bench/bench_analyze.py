@@ -1,7 +1,7 @@
 """[analyze_mb_per_s, analyze_peak_rss_mb] ``rig analyze`` on a large generated session.
 
-A session of 2 GB (``--quick``: 80 MB) and smaller ones, each 4x smaller than the next
-(full: 125 MB, 500 MB, 2 GB; quick: 20 MB, 80 MB), are generated
+A session of 2 GB (``--quick``: 40 MB) and smaller ones, each 4x smaller than the next
+(full: 125 MB, 500 MB, 2 GB; quick: 10 MB, 40 MB), are generated
 (:mod:`bench.gen_session`, valid schema, completed), then ``python -m rig analyze FILE
 --out DIR`` runs in a subprocess on each: throughput = file size / wall time (start-up and
 figures included), peak resident memory = the child's ``ru_maxrss``.
@@ -80,7 +80,7 @@ def _checked(proc: dict, what: str) -> dict:
 
 
 def run(quick: bool = False) -> list[dict]:
-    large_mb = 80.0 if quick else 2000.0
+    large_mb = 40.0 if quick else 2000.0
     sizes = [large_mb / SIZE_RATIO**k for k in ((1, 0) if quick else (2, 1, 0))]
     gen = generator()
     env = child_env()
@@ -114,7 +114,7 @@ def run(quick: bool = False) -> list[dict]:
     mbps, base_mbps = a["file_mb"] / a["wall_s"], b["file_mb"] / b["wall_s"]
     label = f"{a['file_mb']:.0f} MB session ({a['duration_h']:.2f} h at 2 kHz, generated)"
     if quick:
-        label += "; --quick: 80 MB instead of 2 GB"
+        label += "; --quick: 40 MB instead of 2 GB"
     if skipped:
         label += "; " + "; ".join(skipped)
     notes_speed = f"{label}; start-up and figures included; analyzer {a['wall_s']:.1f} s, baseline {b['wall_s']:.1f} s"

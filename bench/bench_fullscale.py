@@ -1,15 +1,17 @@
 """[full_scale_point_ms, reproduce_quick_s] The full-scale study (helper #5's components).
 
 ``full_scale_point_ms``: one full-scale (k_t, speed) comfort evaluation with equivalent
-linearisation, at the paper's baseline point (k_t = 5.77e6 N/m, 300 km/h). To wire it,
-fill :data:`POINT_FUNCTION` with ``"module:function"``; the function is called as
-``fn(k_t_n_per_m=..., speed_kmh=...)`` and may return anything (a_w or a record).
-Baseline, same run: the 12-DOF scale-model PSD prediction over 4,096 frequencies
-(:mod:`bench.bench_model`'s workload), a fixed reference that makes the ratio
-machine-independent.
+linearisation, from scratch (open-loop solve over the model's frequency grid + the
+iteration), at the paper's baseline point (k_t = 5.77e6 N/m, 300 km/h):
+:data:`POINT_FUNCTION` (``"module:function"``, called as ``fn(k_t_n_per_m=..., speed_kmh=...)``).
+Baseline, same run: the same call with :data:`POINT_BASELINE_KWARGS` (the per-frequency
+``numpy.linalg.solve`` loop); if the function takes no such option, the 12-DOF scale-model
+PSD prediction over 4,096 frequencies serves as a fixed reference workload. Both a_w
+values are compared.
 
 ``reproduce_quick_s``: ``python -m rig reproduce --quick --out DIR`` in a subprocess,
-available as soon as ``rig/cmd_reproduce.py`` exists. Baseline, same way: the start-up of
+available as soon as ``rig/cmd_reproduce.py`` exists (the benchmark's own ``--quick`` adds
+``--no-figures``: the PNGs cost about as much as the study and would not fit its minute). Baseline, same way: the start-up of
 the CLI (``python -m rig --help``), so the ratio says how many start-ups the study costs.
 
 Issue #10 sets no targets for these two; the targets below are provisional (marked so).
@@ -25,8 +27,10 @@ from bench.common import best_of, child_env, met, missing, module_available, rec
 POINT_KEY, REPRO_KEY = "full_scale_point_ms", "reproduce_quick_s"
 POINT_FIGURE = "one full-scale (k_t, speed) comfort evaluation with equivalent linearisation"
 REPRO_FIGURE = "rig reproduce --quick (the paper's study, quick grid)"
-POINT_FUNCTION = ""  # e.g. "analysis.full_scale:comfort_point" once helper #5 names it
-POINT_BASELINE = "12-DOF scale-model PSD prediction, 4,096 frequencies (reference workload)"
+POINT_FUNCTION = "analysis.equivalent_linearisation:comfort_point"
+POINT_BASELINE_KWARGS = {"method": "loop"}
+POINT_BASELINE = "the same evaluation with a per-frequency numpy.linalg.solve loop (method='loop')"
+REFERENCE_BASELINE = "12-DOF scale-model PSD prediction, 4,096 frequencies (reference workload)"
 POINT_TARGET_MS = 250.0  # provisional: a 600-point study grid within ~2.5 minutes
 REPRO_BASELINE = "CLI start-up (python -m rig --help, subprocess)"
 REPRO_TARGET_S = 60.0  # provisional: a quick study should be quick
@@ -55,15 +59,25 @@ def full_scale_point(quick: bool = False) -> dict:
             f"{POINT_FUNCTION} not importable on this branch"
         return missing(POINT_KEY, POINT_FIGURE, "ms", POINT_BASELINE, target,
                        f"full-scale model (helper #5) not on this branch: {why}", quick)
-    call = lambda: fn(k_t_n_per_m=K_T_BASELINE_N_PER_M, speed_kmh=SPEED_KMH)  # noqa: E731
-    call()  # warm-up (imports, caches)
+    call = lambda **kw: fn(k_t_n_per_m=K_T_BASELINE_N_PER_M, speed_kmh=SPEED_KMH, **kw)  # noqa: E731
+    value = call()  # warm-up (imports, cached model)
     repeats = 3 if quick else 10
     ms = best_of(call, repeats) * 1e3
-    ref_ms = _reference_ms(quick)
-    notes = f"{POINT_FUNCTION}(k_t={K_T_BASELINE_N_PER_M:g} N/m, {SPEED_KMH:g} km/h), best of {repeats}"
-    return record(POINT_KEY, POINT_FIGURE, ms, "ms", POINT_BASELINE, ref_ms, "ms", ms / ref_ms,
-                  "point / reference workload", target, met(ms, "<=", POINT_TARGET_MS), notes, quick,
-                  function=POINT_FUNCTION)
+    baseline, base_ms, agree = POINT_BASELINE, None, ""
+    try:
+        base_value = call(**POINT_BASELINE_KWARGS)
+        base_ms = best_of(lambda: call(**POINT_BASELINE_KWARGS), 2 if quick else 5) * 1e3
+        if isinstance(value, float) and isinstance(base_value, float):
+            agree = f"; a_w {value:.6g} m/s^2, baseline {base_value:.6g} (relative difference " \
+                    f"{abs(value - base_value) / abs(base_value):.1e})"
+    except TypeError:
+        baseline, base_ms = REFERENCE_BASELINE, _reference_ms(quick)
+    notes = f"{POINT_FUNCTION}(k_t={K_T_BASELINE_N_PER_M:g} N/m, {SPEED_KMH:g} km/h) from scratch, best of {repeats}" \
+        + agree
+    return record(POINT_KEY, POINT_FIGURE, ms, "ms", baseline, base_ms, "ms", base_ms / ms,
+                  "speed-up over the baseline" if baseline == POINT_BASELINE else "reference / point", target,
+                  met(ms, "<=", POINT_TARGET_MS), notes, quick, function=POINT_FUNCTION,
+                  a_w=value if isinstance(value, float) else None)
 
 
 def reproduce_quick(quick: bool = False) -> dict:
@@ -73,8 +87,8 @@ def reproduce_quick(quick: bool = False) -> dict:
                        "rig reproduce (helper #5) not on this branch: no rig/cmd_reproduce.py", quick)
     env = child_env()
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as tmp:
-        proc = run_measured([sys.executable, "-m", "rig", "reproduce", "--quick", "--out", str(Path(tmp) / "r")],
-                            env=env, timeout_s=1800)
+        cmd = [sys.executable, "-m", "rig", "reproduce", "--quick", "--out", str(Path(tmp) / "r")]
+        proc = run_measured(cmd + (["--no-figures"] if quick else []), env=env, timeout_s=1800)
         if proc["returncode"] != 0:
             raise RuntimeError(f"rig reproduce --quick exited {proc['returncode']}: {proc['stderr'].strip()[-300:]}")
         wrote = (Path(tmp) / "r" / "reproduction.json").exists()
@@ -82,6 +96,7 @@ def reproduce_quick(quick: bool = False) -> dict:
                   for _ in range(2))
     notes = (f"subprocess wall time, start-up included; peak RSS {proc['peak_rss_mb']:.0f} MB; "
              f"reproduction.json {'written' if wrote else 'NOT written'}")
+    notes += "; --quick: --no-figures (JSON only)" if quick else "; with the four figures"
     return record(REPRO_KEY, REPRO_FIGURE, proc["wall_s"], "s", REPRO_BASELINE, startup, "s", proc["wall_s"] / startup,
                   "study / CLI start-up", target, met(proc["wall_s"], "<=", REPRO_TARGET_S), notes, quick,
                   peak_rss_mb=proc["peak_rss_mb"], reproduction_json_written=wrote)

@@ -1,7 +1,7 @@
 """[long_run_rss_growth_pct] Memory growth over a 2-hour virtual session.
 
 A child process (fresh interpreter, so earlier benchmarks leave nothing behind) runs the
-default session with ``duration_s = 7200`` (``--quick``: 300 s) in process, as ``rig run``
+default session with ``duration_s = 7200`` (``--quick``: 180 s) in process, as ``rig run``
 does (``prepare`` + ``run_prepared``, virtual clock, recording to a temporary file), while
 a sampler thread records (samples acquired, RSS) every 0.1 s.
 
@@ -95,7 +95,7 @@ def _child(argv: list[str]) -> int:
 
 
 def run(quick: bool = False) -> list[dict]:
-    duration_s = 300.0 if quick else 7200.0
+    duration_s = 180.0 if quick else 7200.0
     proc = run_measured([sys.executable, str(Path(__file__).resolve()), "--child", "--duration-s", str(duration_s)],
                         env=child_env(), timeout_s=3600)
     if proc["returncode"] != 0:
@@ -109,7 +109,7 @@ def run(quick: bool = False) -> list[dict]:
              f"at 10-15 %, {res['end_rss_mb']:.0f} MB at 95-100 %, max {res['max_rss_mb']:.0f} MB; child peak "
              f"{proc['peak_rss_mb']:.0f} MB")
     if quick:
-        notes += "; --quick: 5-minute virtual session instead of 2 hours"
+        notes += "; --quick: 3-minute virtual session instead of 2 hours, so warm-up is not over (the excitation segment cache and HDF5 caches fill for ~5-10 virtual minutes): overstates growth"
     return [record(KEY, FIGURE, growth, "%", "RSS after warm-up (10-15 % into the session)", res["reference_rss_mb"],
                    "MB", res["end_rss_mb"] / res["reference_rss_mb"], "end RSS / warm-up RSS", f"< {TARGET_PCT:g} %",
                    met(growth, "<", TARGET_PCT), notes, quick, duration_s=duration_s, wall_s=res["wall_s"],

@@ -1,12 +1,14 @@
 """[scale_model_prediction_ms] 12-DOF scale-model prediction over 4,096 frequencies.
 
-Value: one :meth:`analysis.scale_model.ScaleModel.psd_nominal` call (the FRFs of every
-output to both shaker forces via ``frf``, the bogie delay and the FRA input PSD) on the
-default model (3 bending modes = 12 DOFs), 0.1 to 200 Hz. If the model grows a faster
-path (``ScaleModel.prediction`` or similar), wire it in :func:`prediction_callable`.
+With ``analysis.fast_frf`` (helper #4): value = ``frf_modal`` on ``benchmark_case(4096)``
+(the default 12-DOF model, all outputs, 4,096 frequencies to 100 Hz), eigen-decomposition
+*included* (a cold prediction); baseline = ``frf_solve_loop`` on the same case (one
+``numpy.linalg.solve`` per frequency in a Python loop). For context the details also give
+the warm path the live overlay uses (``ScaleModel.psd_nominal`` with the cached modal
+evaluator) and the batched solve.
 
-Baseline, same run: the same prediction with a per-frequency ``numpy.linalg.solve`` of
-``(K - w^2 M + i w C) X = B_f`` in a Python loop. Both results are compared.
+Without it (older main): value = one :meth:`ScaleModel.psd_nominal` call, 0.1 to 200 Hz;
+baseline = the same PSD from :func:`loop_prediction`. Results are always compared.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import numpy as np
 from bench.common import best_of, met, record
 
 KEY = "scale_model_prediction_ms"
-FIGURE = "12-DOF scale-model PSD prediction over 4,096 frequencies"
+FIGURE = "12-DOF scale-model prediction over 4,096 frequencies"
 TARGET_MS = 20.0
 N_FREQUENCIES = 4096
 
@@ -42,7 +44,55 @@ def loop_prediction(model, f: np.ndarray, z0_psd: np.ndarray, delay_s: float) ->
     return out
 
 
+def _fast_frf_records(quick: bool) -> list[dict]:
+    from analysis import fast_frf
+
+    model, rows, accel, f = fast_frf.benchmark_case(N_FREQUENCIES)
+    n_dof = len(model.dofs)
+    fast = lambda: fast_frf.frf_modal(model, rows, accel, f)  # noqa: E731
+    loop = lambda: fast_frf.frf_solve_loop(model, rows, accel, f)  # noqa: E731
+    ref = loop()
+    rel_diff = float(np.max(np.abs(fast() - ref)) / np.max(np.abs(ref)))
+    repeats = 5 if quick else 20
+    t_fast = best_of(fast, repeats, min_total_s=0.2 if quick else 1.0)
+    t_loop = best_of(loop, 2 if quick else 5)
+    batched = lambda: np.einsum("od,fdk->fok", rows, model.force_receptance(f))  # noqa: E731
+    t_batched = best_of(batched, 2 if quick else 5)
+    warm_ms = _warm_psd_ms(quick)
+    ms, loop_ms = t_fast * 1e3, t_loop * 1e3
+    notes = (f"analysis.fast_frf.frf_modal (eigen-decomposition included) on benchmark_case: {n_dof} DOFs, "
+             f"{rows.shape[0]} outputs x {model.Bf.shape[1]} forces, {len(f)} frequencies to {f[-1]:g} Hz; best of "
+             f">= {repeats}; agrees with the loop to {rel_diff:.1e}; warm psd_nominal (cached evaluator) "
+             f"{warm_ms:.2f} ms; batched numpy.linalg.solve {t_batched * 1e3:.1f} ms")
+    return [record(KEY, FIGURE, ms, "ms", "per-frequency numpy.linalg.solve loop (fast_frf.frf_solve_loop)", loop_ms,
+                   "ms", loop_ms / ms, "speed-up over the baseline", f"<= {TARGET_MS:g} ms", met(ms, "<=", TARGET_MS),
+                   notes, quick, n_dof=n_dof, n_outputs=int(rows.shape[0]), n_frequencies=len(f),
+                   results_relative_difference=rel_diff, warm_psd_nominal_ms=warm_ms,
+                   batched_solve_ms=t_batched * 1e3, path="analysis.fast_frf.frf_modal")]
+
+
+def _warm_psd_ms(quick: bool) -> float:
+    from analysis.scale_model import ScaleModel
+    from signals.drive import ExcitationSpec
+
+    model = ScaleModel()
+    spec = ExcitationSpec(force_per_metre_n_per_m=model.force_per_metre)
+    f = np.linspace(0.1, 200.0, N_FREQUENCIES)
+    z0 = spec.z0_psd_model(f)
+    call = prediction_callable(model, f, z0, spec.delay_s)
+    call()
+    return best_of(call, 5 if quick else 20, min_total_s=0.1) * 1e3
+
+
 def run(quick: bool = False) -> list[dict]:
+    from bench.common import module_available
+
+    if module_available("analysis.fast_frf"):
+        return _fast_frf_records(quick)
+    return _psd_records(quick)
+
+
+def _psd_records(quick: bool) -> list[dict]:
     from analysis.scale_model import ScaleModel
     from signals.drive import ExcitationSpec
 

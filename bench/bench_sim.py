@@ -1,12 +1,15 @@
 """[sim_realtime_factor] The simulated rig's twin plant: rig seconds simulated per wall second.
 
 Default config at 2 kHz, the packaged session's block size (200 samples): the state space
-of :func:`sim_backend.backend.model_state_space` (drive volts -> the response channels)
-advanced block by block by :class:`sim_backend.plant.ZohPlant`, against
+the simulated backend builds for the default config (``[backend.sim] fidelity``: the
+faithful twin of ``sim_backend.twin_model``, or ``sim_backend.backend.model_state_space``
+for "model"; drive volts -> the response channels) advanced block by block by
+:class:`sim_backend.plant.ZohPlant`, against
 ``scipy.signal.lsim`` (``interp=False``: zero-order hold, the same discretisation) run
 block by block on the same state space with the final state carried as ``X0`` into the
 next block. The drive is the session's real excitation, generated before timing. Both
-outputs are compared on the common span (they must agree to round-off).
+outputs, and the backend's own plant, are compared on the common span (they must agree
+to round-off).
 Also reported for context: the whole simulated backend API (``ao.write`` + ``ai.read``
 with noise, quantisation and loopback), virtual clock.
 """
@@ -23,18 +26,35 @@ FIGURE = "simulated rig (twin plant), default config at 2 kHz"
 TARGET = 200.0
 
 
-def _setup(duration_s: float):
-    from rig.config import load_config
-    from rig.setup import excitation_spec, newton_per_volt, scale_model
-    from signals.drive import Excitation
+def default_state_space(cfg):
+    """The state space the simulated backend builds for ``cfg`` (drive volts -> sensor outputs).
+
+    Same choice as :class:`sim_backend.backend.SimRig`: ``[backend.sim] fidelity`` "model"
+    (:func:`sim_backend.backend.model_state_space`) or "faithful" (``sim_backend.twin_model``).
+    Returns ``(A, B, C, D), fidelity``.
+    """
+    from rig.setup import backend_spec, newton_per_volt, scale_model
     from sim_backend.backend import model_state_space
 
-    cfg = load_config(None, None, {"session.duration_s": float(duration_s)})
-    model = scale_model(cfg)
-    _, volts = Excitation(excitation_spec(cfg, model)).block(0, cfg.n_samples)
+    spec = backend_spec(cfg)
     locations = [c.location for c in cfg.response_channels]
-    A, B, C, D = model_state_space(model, locations, newton_per_volt(cfg))
-    return cfg, volts, (A, B, C, D)
+    fidelity = spec.options.get("fidelity", "model")
+    if fidelity == "faithful":
+        from sim_backend import twin_model
+
+        return tuple(twin_model.state_space(spec, locations)), fidelity
+    return tuple(model_state_space(scale_model(cfg), locations, newton_per_volt(cfg))), fidelity
+
+
+def _setup(duration_s: float):
+    from rig.config import load_config
+    from rig.setup import excitation_spec, scale_model
+    from signals.drive import Excitation
+
+    cfg = load_config(None, None, {"session.duration_s": float(duration_s)})
+    _, volts = Excitation(excitation_spec(cfg, scale_model(cfg))).block(0, cfg.n_samples)
+    ss, fidelity = default_state_space(cfg)
+    return cfg, volts, ss, fidelity
 
 
 def zoh_blocks(ss, volts: np.ndarray, fs: float, block: int) -> np.ndarray:
@@ -65,8 +85,9 @@ def lsim_blocks(ss, volts: np.ndarray, fs: float, block: int) -> np.ndarray:
     return np.vstack(out)
 
 
-def backend_api_rtf(cfg, volts: np.ndarray) -> float:
-    """The simulated backend through the driver API (virtual clock): rig s per wall s."""
+def backend_api_rtf(cfg, volts: np.ndarray) -> tuple[float, np.ndarray]:
+    """The simulated backend through the driver API (virtual clock): rig s per wall s, and the
+    noise-free response of the backend's own plant to ``volts`` (for the agreement check)."""
     from rig.setup import backend_spec
     from sim_backend.backend import create
 
@@ -79,13 +100,16 @@ def backend_api_rtf(cfg, volts: np.ndarray) -> float:
         backend.ao.write(volts[i:i + block])
         backend.ai.read(len(volts[i:i + block]))
     wall = time.perf_counter() - t0
+    plant = backend.extras["rig"].plant
+    plant.reset()
+    y = np.vstack([plant.step_block(volts[i:i + block]) for i in range(0, len(volts), block)])
     backend.close()
-    return len(volts) / fs / wall
+    return len(volts) / fs / wall, y
 
 
 def run(quick: bool = False) -> list[dict]:
     sim_s, lsim_s, repeats = (20.0, 2.0, 2) if quick else (120.0, 15.0, 3)
-    cfg, volts, ss = _setup(sim_s)
+    cfg, volts, ss, fidelity = _setup(sim_s)
     fs, block = cfg.session.sample_rate_hz, cfg.session.block_size
     n_lsim = int(lsim_s * fs)
     y_zoh = zoh_blocks(ss, volts, fs, block)
@@ -96,14 +120,16 @@ def run(quick: bool = False) -> list[dict]:
     t_lsim = best_of(lambda: lsim_blocks(ss, volts[:n_lsim], fs, block), repeats)
     rtf_zoh = sim_s / t_zoh
     rtf_lsim = lsim_s / t_lsim
-    rtf_api = backend_api_rtf(cfg, volts)
-    notes = (f"{ss[0].shape[0]} states, {ss[2].shape[0]} outputs, block {block} samples; ZohPlant over {sim_s:g} s, "
+    rtf_api, y_backend = backend_api_rtf(cfg, volts[:n_lsim])
+    backend_diff = float(np.max(np.abs(y_backend - y_zoh[:n_lsim])) / scale)
+    notes = (f"fidelity {fidelity!r}: {ss[0].shape[0]} states, {ss[2].shape[0]} outputs, block {block} samples; ZohPlant over {sim_s:g} s, "
              f"lsim over {lsim_s:g} s of the same drive (best of {repeats}); outputs agree to {rel_diff:.1e} "
-             f"(relative); whole simulated backend API (noise, ADC, loopback): {rtf_api:.0f}x real time")
+             f"(relative), the backend's own plant to {backend_diff:.1e}; whole simulated backend API (noise, ADC, loopback): {rtf_api:.0f}x real time")
     if quick:
         notes += "; --quick: shorter spans"
     return [record(KEY, FIGURE, rtf_zoh, "rig s / wall s", "scipy.signal.lsim (ZOH) block by block, X0 carried",
                    rtf_lsim, "rig s / wall s", rtf_zoh / rtf_lsim, "speed-up over the baseline", f">= {TARGET:g}",
                    met(rtf_zoh, ">=", TARGET), notes, quick, n_states=int(ss[0].shape[0]), block_samples=block,
-                   sample_rate_hz=fs, outputs_relative_difference=rel_diff, backend_api_realtime_factor=rtf_api,
+                   sample_rate_hz=fs, fidelity=fidelity, outputs_relative_difference=rel_diff,
+                   backend_plant_relative_difference=backend_diff, backend_api_realtime_factor=rtf_api,
                    sim_span_s=sim_s, lsim_span_s=lsim_s)]
