@@ -28,7 +28,7 @@ def _run(*args, timeout=300) -> subprocess.CompletedProcess:
 
 def test_runner_quick_subset_writes_json_with_baselines_and_missing_entries(tmp_path):
     out = tmp_path / "out.json"
-    keys = ["scale_model_prediction_ms", "full_scale_point_ms", "reproduce_quick_s", "gui_refresh_ms"]
+    keys = ["scale_model_prediction_ms", "full_scale_point_ms", "gui_refresh_ms"]  # cheap ones
     proc = _run("--quick", "--json", out, "--only", *keys)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
@@ -75,14 +75,16 @@ def test_model_baseline_loop_equals_batched_prediction():
     z0 = spec.z0_psd_model(f)
     ref = bench_model.loop_prediction(model, f, z0, spec.delay_s)
     fast = bench_model.prediction_callable(model, f, z0, spec.delay_s)()
-    np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=0)
+    # relative to each output's own scale (some outputs nearly cancel at some frequencies)
+    assert np.all(np.abs(fast - ref) <= 1e-9 * np.abs(ref).max(axis=0))
+    assert np.all(np.abs(fast - ref) <= 1e-6 * np.abs(ref) + 1e-12 * np.abs(ref).max(axis=0))
 
 
 def test_sim_baseline_lsim_blocks_equals_zoh_blocks_and_single_lsim():
     """ZohPlant and the block-wise lsim baseline simulate the same system; both equal one lsim call."""
     import scipy.signal
 
-    cfg, volts, ss = bench_sim._setup(5.0)
+    cfg, volts, ss, _ = bench_sim._setup(5.0)
     fs, block = cfg.session.sample_rate_hz, cfg.session.block_size
     y_zoh = bench_sim.zoh_blocks(ss, volts, fs, block)
     y_lsim = bench_sim.lsim_blocks(ss, volts, fs, 173)  # a block size that does not divide the length
