@@ -102,5 +102,13 @@ def reproduce_quick(quick: bool = False) -> dict:
                   peak_rss_mb=proc["peak_rss_mb"], reproduction_json_written=wrote)
 
 
+def run_point(quick: bool = False) -> list[dict]:
+    return [full_scale_point(quick)]
+
+
+def run_reproduce(quick: bool = False) -> list[dict]:
+    return [reproduce_quick(quick)]
+
+
 def run(quick: bool = False) -> list[dict]:
-    return [full_scale_point(quick), reproduce_quick(quick)]
+    return run_point(quick) + run_reproduce(quick)

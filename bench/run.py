@@ -27,15 +27,17 @@ if str(ROOT) not in sys.path:
 
 from bench.common import failed, machine  # noqa: E402
 
-# (module, keys it reports), in running order: cheap ones first.
+# ("module:function", keys it reports), in running order: cheap ones first. Each function
+# takes ``quick: bool`` and returns one record per key (bench.common.record / missing).
 ENTRIES: list[tuple[str, tuple[str, ...]]] = [
-    ("bench.bench_model", ("scale_model_prediction_ms",)),
-    ("bench.bench_sim", ("sim_realtime_factor",)),
-    ("bench.bench_session", ("session_realtime_factor",)),
-    ("bench.bench_fullscale", ("full_scale_point_ms", "reproduce_quick_s")),
-    ("bench.bench_analyze", ("analyze_mb_per_s", "analyze_peak_rss_mb")),
-    ("bench.bench_longrun", ("long_run_rss_growth_pct",)),
-    ("bench.bench_gui", ("gui_refresh_ms",)),
+    ("bench.bench_model:run", ("scale_model_prediction_ms",)),
+    ("bench.bench_sim:run", ("sim_realtime_factor",)),
+    ("bench.bench_session:run", ("session_realtime_factor",)),
+    ("bench.bench_fullscale:run_point", ("full_scale_point_ms",)),
+    ("bench.bench_fullscale:run_reproduce", ("reproduce_quick_s",)),
+    ("bench.bench_analyze:run", ("analyze_mb_per_s", "analyze_peak_rss_mb")),
+    ("bench.bench_longrun:run", ("long_run_rss_growth_pct",)),
+    ("bench.bench_gui:run", ("gui_refresh_ms",)),
 ]
 ALL_KEYS = [k for _, keys in ENTRIES for k in keys]
 
@@ -43,14 +45,15 @@ ALL_KEYS = [k for _, keys in ENTRIES for k in keys]
 def run_entries(quick: bool, only: set[str] | None = None, log=sys.stderr) -> dict[str, dict]:
     """Run every entry (or those reporting a key in ``only``); returns {key: record}."""
     results: dict[str, dict] = {}
-    for module_name, keys in ENTRIES:
+    for target, keys in ENTRIES:
         if only and not only.intersection(keys):
             continue
+        module_name, _, function = target.partition(":")
         log.write(f"bench: {module_name.split('.')[-1]} ({', '.join(keys)}) ...\n")
         log.flush()
         t0 = time.perf_counter()
         try:
-            records = importlib.import_module(module_name).run(quick=quick)
+            records = getattr(importlib.import_module(module_name), function)(quick=quick)
         except Exception as exc:  # noqa: BLE001 - one failing entry must not stop the others
             tb = traceback.format_exc(limit=3).strip().splitlines()
             records = [failed(k, k, f"{type(exc).__name__}: {exc} [{tb[-2].strip() if len(tb) > 1 else ''}]", quick)
