@@ -93,12 +93,36 @@ def table(results: dict[str, dict]) -> str:
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(row) for row in rows])
 
 
+def markdown(doc: dict) -> str:
+    """The results as a Markdown table (for docs/performance.md)."""
+    lines = ["| figure | value | baseline | ratio | target | met | notes |", "|---|---|---|---|---|---|---|"]
+    for key in doc["run"]["keys"]:
+        r = doc[key]
+        if r["status"] != "ok":
+            lines.append(f"| `{key}` | {r['status']} | {r['baseline'] or '-'} | - | {r.get('target') or '-'} | - | "
+                         f"{r['notes']} |")
+            continue
+        met = {True: "yes", False: "**no**", None: "-"}[r["met"]]
+        lines.append(f"| `{key}` | {_fmt(r['value'], r['unit'])} | {_fmt(r['baseline_value'], r['baseline_unit'])} "
+                     f"({r['baseline']}) | {_fmt(r['ratio'])} ({r['ratio_meaning']}) | {r['target']} | {met} | "
+                     f"{r['notes']} |")
+    m = doc["machine"]
+    lines += ["", f"Machine: {m['cpu_count']} CPUs ({m.get('processor', '')}), {m.get('memory_total_mb', '?')} MB, "
+              f"{m['platform']}; Python {m['python']}, numpy {m['numpy']}, scipy {m.get('scipy', '?')}, h5py "
+              f"{m.get('h5py', '?')} (HDF5 {m.get('hdf5', '?')}); 1-min load average at the end "
+              f"{m.get('load_average_1min', '?')}. Run {doc['run']['started_utc']}, {doc['run']['duration_s']:.0f} s"
+              f"{', --quick' if doc['run']['quick'] else ''}."]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench/run.py", description="Benchmarks: figures as ratios against a "
                                 "baseline measured in the same run.")
     p.add_argument("--quick", action="store_true", help="small sizes: about a minute on 2 cores")
     p.add_argument("--json", metavar="OUT", default="bench-results.json",
                    help="where to write the results (default: bench-results.json)")
+    p.add_argument("--markdown", metavar="FILE", help="also write the table as Markdown (for docs/performance.md)")
+    p.add_argument("--from-json", metavar="IN", help="do not run anything: print (and --markdown) the results in IN")
     p.add_argument("--only", nargs="+", metavar="KEY", help=f"run only the entries reporting these keys: "
                    f"{', '.join(ALL_KEYS)}")
     args = p.parse_args(argv)
@@ -107,6 +131,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench/run.py: --only {sorted(only - set(ALL_KEYS))[0]}: unknown key (known: {', '.join(ALL_KEYS)})",
               file=sys.stderr)
         return 2
+    if args.from_json:
+        try:
+            doc = json.loads(Path(args.from_json).read_text())
+            results = {k: doc[k] for k in doc["run"]["keys"]}
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"bench/run.py: --from-json {args.from_json}: not a benchmark result ({exc})", file=sys.stderr)
+            return 2
+        print(table(results))
+        if args.markdown:
+            Path(args.markdown).write_text(markdown(doc))
+        return 0
     out = Path(args.json)
     if out.is_dir():
         print(f"bench/run.py: --json {out}: is a directory", file=sys.stderr)
@@ -124,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_text(json.dumps(doc, indent=2, default=float))
     tmp.replace(out)
     print(table(results))
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(doc))
     m = doc["machine"]
     print(f"\n{m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}, numpy {m['numpy']}; load "
           f"{m.get('load_average_1min', '?')}; {doc['run']['duration_s']:.1f} s{' (--quick)' if args.quick else ''}; "

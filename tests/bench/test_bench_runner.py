@@ -53,6 +53,12 @@ def test_runner_quick_subset_writes_json_with_baselines_and_missing_entries(tmp_
     # the table names every key
     for key in keys:
         assert key in proc.stdout
+    # re-rendering the JSON as Markdown (for docs/performance.md) without running anything
+    md = tmp_path / "t.md"
+    again = _run("--from-json", out, "--markdown", md, timeout=60)
+    assert again.returncode == 0, again.stderr
+    text = md.read_text()
+    assert all(f"`{key}`" in text for key in keys) and doc["machine"]["numpy"] in text
 
 
 def test_runner_rejects_unknown_key_with_one_line_and_writes_nothing(tmp_path):
