@@ -26,9 +26,9 @@ def _run(*args, timeout=300) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
-def test_runner_quick_subset_writes_json_with_baselines_and_missing_entries(tmp_path):
+def test_runner_quick_subset_writes_json_with_baselines_and_targets(tmp_path):
     out = tmp_path / "out.json"
-    keys = ["scale_model_prediction_ms", "full_scale_point_ms", "gui_refresh_ms"]  # cheap ones
+    keys = ["scale_model_prediction_ms", "full_scale_point_ms"]  # cheap ones
     proc = _run("--quick", "--json", out, "--only", *keys)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
@@ -47,9 +47,9 @@ def test_runner_quick_subset_writes_json_with_baselines_and_missing_entries(tmp_
     assert model["value"] > 0 and model["baseline_value"] > 0
     assert model["ratio"] == pytest.approx(model["baseline_value"] / model["value"])
     assert model["details"]["n_dof"] == 12 and model["details"]["n_frequencies"] == 4096
-    for key in keys[1:]:  # components not on this branch are "missing", not errors; no made-up figures
-        if doc[key]["status"] == "missing":
-            assert doc[key]["value"] is None and doc[key]["ratio"] is None and doc[key]["notes"]
+    point = doc["full_scale_point_ms"]
+    if point["status"] == "ok":  # the baseline (loop solve) gives the same a_w as the measured path
+        assert "relative difference" in point["notes"] and point["details"]["a_w"] > 0
     # the table names every key
     for key in keys:
         assert key in proc.stdout
@@ -149,3 +149,15 @@ def test_generated_session_is_valid_and_starts_with_the_real_session(tmp_path):
         assert np.all(np.isfinite(sf.h5["ai"][...]))
     with h5py.File(path, "r") as f:
         assert f.attrs["generator"] == "bench/gen_session.py"
+
+
+def test_entry_of_an_absent_component_is_missing_not_an_error(monkeypatch):
+    from bench import bench_fullscale, bench_gui
+
+    monkeypatch.setattr(bench_fullscale, "POINT_FUNCTION", "analysis.no_such_module:comfort_point")
+    rec = bench_fullscale.full_scale_point(quick=True)
+    assert rec["status"] == "missing" and rec["value"] is None and rec["ratio"] is None
+    assert "analysis.no_such_module" in rec["notes"] and rec["baseline"] and rec["target"]
+    monkeypatch.setattr(bench_gui, "MEASURE_FUNCTION", "rig.no_such_live_view:measure")
+    (gui,) = bench_gui.run(quick=True)
+    assert gui["status"] == "missing" and gui["value"] is None
