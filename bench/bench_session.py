@@ -4,7 +4,8 @@ In process, as ``rig run`` does it: :func:`rig.config.load_config` (packaged def
 duration overridden), :func:`rig.runner.prepare` and :func:`rig.runner.run_prepared` to a
 temporary file — excitation synthesis, the twin (virtual clock), safety checks, the HDF5
 recorder (SWMR, flushed every block) and the live bus, drained at 30 Hz by a consumer
-thread as a viewer would. Value: recorded rig seconds per wall second of ``run_prepared``.
+thread as a viewer would. Value: recorded rig seconds per wall second of the whole thing
+(config, ``prepare`` with its drive-limit pass over the excitation, ``run_prepared``).
 
 Baseline, same run: the excitation and the twin alone (``Excitation.block`` +
 ``ZohPlant.step_block`` over the same samples and block size, one thread, no file); the
@@ -51,8 +52,10 @@ def session_once(duration_s: float, out: Path) -> dict:
     from rig.config import load_config
     from rig.runner import prepare, run_prepared
 
+    t0 = time.perf_counter()  # end to end: config, preparation (incl. the drive-limit pass) and the session
     cfg = load_config(None, None, {"session.duration_s": float(duration_s)})
     prepared = prepare(cfg, out)
+    t_prepared = time.perf_counter()
     stop = threading.Event()
     drained = [0]
 
@@ -62,14 +65,13 @@ def session_once(duration_s: float, out: Path) -> dict:
 
     thread = threading.Thread(target=viewer, daemon=True)
     thread.start()
-    t0 = time.perf_counter()
     try:
         result = run_prepared(prepared, progress=False)
     finally:
         wall = time.perf_counter() - t0
         stop.set()
         thread.join(1.0)
-    return {"wall_s": wall, "status": result.status, "abort_reason": result.abort_reason,
+    return {"wall_s": wall, "prepare_s": t_prepared - t0, "status": result.status, "abort_reason": result.abort_reason,
             "n_samples": result.n_samples, "rig_s": result.n_samples / cfg.session.sample_rate_hz,
             "bus_blocks_drained": drained[0], "bus_blocks_dropped": prepared.live_bus.dropped,
             "file_mb": out.stat().st_size / 1e6, "cfg": cfg}
@@ -93,9 +95,11 @@ def run(quick: bool = False) -> list[dict]:
     rtf = best["rig_s"] / best["wall_s"]
     bare_rtf = best["rig_s"] / bare_s
     notes = (f"{duration_s:g} s session at {best['cfg'].session.sample_rate_hz:g} Hz, block "
-             f"{best['cfg'].session.block_size}, best of {repeats}; {best['file_mb']:.1f} MB written; live bus drained "
+             f"{best['cfg'].session.block_size}, {best['wall_s']:.2f} s wall of which prepare {best['prepare_s']:.2f} s; "
+             f"best of {repeats}; {best['file_mb']:.1f} MB written; live bus drained "
              f"{best['bus_blocks_drained']} blocks, dropped {best['bus_blocks_dropped']}")
-    extra = {"duration_s": duration_s, "wall_s": best["wall_s"], "file_mb": best["file_mb"],
+    extra = {"duration_s": duration_s, "wall_s": best["wall_s"], "prepare_s": best["prepare_s"],
+             "file_mb": best["file_mb"],
              "bus_blocks_drained": best["bus_blocks_drained"], "bus_blocks_dropped": best["bus_blocks_dropped"]}
     if cli is not None:
         extra.update(cli_wall_s=cli["wall_s"], cli_returncode=cli["returncode"], cli_peak_rss_mb=cli["peak_rss_mb"])
