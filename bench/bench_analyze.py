@@ -79,6 +79,14 @@ def _checked(proc: dict, what: str) -> dict:
     return proc
 
 
+def _marginal_mb_per_s(runs: list[dict]) -> float | None:
+    """(size difference) / (time difference) of the two largest runs: the throughput without fixed costs."""
+    if len(runs) < 2:
+        return None
+    (s0, t0), (s1, t1) = [(r["file_mb"], r["wall_s"]) for r in runs[-2:]]
+    return (s1 - s0) / (t1 - t0) if t1 > t0 else None
+
+
 def run(quick: bool = False) -> list[dict]:
     large_mb = 40.0 if quick else 2000.0
     sizes = [large_mb / SIZE_RATIO**k for k in ((1, 0) if quick else (2, 1, 0))]
@@ -118,6 +126,12 @@ def run(quick: bool = False) -> list[dict]:
     if skipped:
         label += "; " + "; ".join(skipped)
     notes_speed = f"{label}; start-up and figures included; analyzer {a['wall_s']:.1f} s, baseline {b['wall_s']:.1f} s"
+    marginal = _marginal_mb_per_s(analyzer_runs)
+    marginal_base = _marginal_mb_per_s(baseline_runs)
+    if marginal is not None:
+        notes_speed += (f"; marginal throughput between the two largest sizes (fixed start-up and figure costs "
+                        f"removed): analyzer {marginal:.0f} MB/s"
+                        + (f", baseline {marginal_base:.0f} MB/s" if marginal_base is not None else ""))
     # RSS against the baseline at the largest size both ran at
     both = [x for x in analyzer_runs if any(abs(x["file_mb"] - y["file_mb"]) < 1e-6 for y in baseline_runs)]
     same_a = both[-1]
@@ -135,7 +149,8 @@ def run(quick: bool = False) -> list[dict]:
         notes_rss = f"{label}; only one size measured"
     if same_a is not a:
         notes_rss += f"; ratio against the baseline at {same_a['file_mb']:.0f} MB (both measured there)"
-    details = {"analyzer_runs": analyzer_runs, "baseline_runs": baseline_runs, "skipped": skipped}
+    details = {"analyzer_runs": analyzer_runs, "baseline_runs": baseline_runs, "skipped": skipped,
+               "analyzer_marginal_mb_per_s": marginal, "baseline_marginal_mb_per_s": marginal_base}
     return [
         record(KEYS[0], "rig analyze throughput", mbps, "MB/s", "whole-dataset read + scipy.signal.welch (subprocess)",
                base_mbps, "MB/s", mbps / base_mbps, "analyzer / baseline", f">= {TARGET_MB_PER_S:g} MB/s",
