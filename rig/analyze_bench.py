@@ -4,8 +4,8 @@
   :class:`rig.recorder.SessionRecorder`, the default rig's channels), filled fast with tiled,
   randomly rolled noise blocks, so that multi-GB files take seconds to write.
 - :func:`measure_streaming`: ``python -m rig analyze FILE`` in a subprocess; wall time,
-  throughput (file MB/s and /ai MB/s) and peak resident memory (``ru_maxrss`` of that child
-  from ``os.wait4``).
+  throughput (file MB/s and /ai MB/s) and peak resident memory (the child's own ``VmHWM``,
+  see :mod:`rig.procstat`).
 - :func:`measure_whole_scipy`: the baseline in a subprocess: load the whole /ai dataset in
   engineering units and call ``scipy.signal.welch`` / ``scipy.signal.csd`` directly.
 
@@ -70,17 +70,14 @@ def write_synthetic_session(path: str | Path, size_bytes: int, seed: int = 0, sa
 
 
 def _run_measured(cmd: list[str]) -> dict:
+    from rig.procstat import run_measured
+
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    out, err = proc.stdout.read(), proc.stderr.read()
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-400:]}")
-    return {"seconds": wall, "peak_rss_mb": usage.ru_maxrss / 1024.0, "stdout": out}
+    res = run_measured(cmd, env=env)
+    if res["returncode"] != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({res['returncode']}): {res['stderr'].strip()[-400:]}")
+    return {"seconds": res["wall_s"], "peak_rss_mb": res["peak_rss_mb"], "stdout": res["stdout"]}
 
 
 def _rates(path: str | Path, result: dict) -> dict:
