@@ -26,11 +26,11 @@ PROBE_TIMEOUT_S = 10.0
 _PROBE = """
 import sys, h5py
 try:
-    f = h5py.File(sys.argv[1], "r")
+    f = h5py.File(sys.argv[1], "r", locking=False)
 except Exception as exc:
     if "already open for write" not in str(exc):
         raise
-    f = h5py.File(sys.argv[1], "r", libver="latest", swmr=True)
+    f = h5py.File(sys.argv[1], "r", libver="latest", swmr=True, locking=False)
 def walk(obj):
     for k in obj.attrs.keys():
         obj.attrs[k]
@@ -85,6 +85,31 @@ class SessionFile:
             raise SessionFileError(f"{self.path}: corrupt data in /ai ({str(exc).splitlines()[0][:120]})") from None
         return np.asarray(raw, dtype=float) / self.sensitivity[i]
 
+    def iter_chunks(self, columns: list[int] | None = None, chunk_samples: int = 1 << 17):
+        """Yield ``(start, block)`` over the recorded samples; ``block`` (n, n_cols) float64 in
+        engineering units (volts / sensitivity) of ``columns`` (default: all /ai columns).
+
+        Reads ``chunk_samples`` rows at a time (rounded to the dataset's chunking), so memory
+        does not depend on the file size. A read failure raises :class:`SessionFileError`."""
+        ai = self.h5["ai"]
+        cols = list(range(len(self.names))) if columns is None else list(columns)
+        rows = max(1, int(chunk_samples))
+        if ai.chunks:
+            rows = max(ai.chunks[0], rows // ai.chunks[0] * ai.chunks[0])
+        sens = self.sensitivity[cols]
+        all_cols = cols == list(range(ai.shape[1]))
+        for start in range(0, self.n_samples, rows):
+            stop = min(start + rows, self.n_samples)
+            try:
+                raw = ai[start:stop] if all_cols or len(cols) > 1 else ai[start:stop, cols[0]][:, None]
+            except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage
+                raise SessionFileError(f"{self.path}: cannot read /ai rows {start}-{stop} "
+                                       f"({type(exc).__name__}: {str(exc)[:100]})") from None
+            block = np.asarray(raw, dtype=float)
+            if not all_cols and block.shape[1] != len(cols):
+                block = block[:, cols]
+            yield start, block / sens
+
     def json_attr(self, key: str, default=None):
         raw = self.attrs.get(key)
         if raw is None:
@@ -111,7 +136,10 @@ def _text(value) -> str:
 
 
 def open_session(path: str | Path) -> SessionFile:
-    """Open and validate; works on files being recorded (SWMR) and on cut-short files."""
+    """Open and validate; works on files being recorded (SWMR) and on cut-short files.
+
+    Files are opened with ``locking=False``: a reader holding an HDF5 file lock would make
+    the recorder's final re-open (to write ``status``) fail while a session is recorded."""
     p = Path(path)
     if not p.exists():
         raise SessionFileError(f"{p}: file not found")
@@ -119,14 +147,16 @@ def open_session(path: str | Path) -> SessionFile:
         raise SessionFileError(f"{p}: is a directory, not a session file")
     _probe(p)
     try:  # a closed file first: a SWMR reader retries failed metadata checksums for a long time
-        h5 = h5py.File(p, "r")
-    except (OSError, RuntimeError, ValueError) as first:
-        if not _open_for_write(first):
-            raise SessionFileError(f"{p}: not a readable HDF5 file ({str(first).splitlines()[0][:120]})") from None
+        h5 = h5py.File(p, "r", locking=False)
+    except (OSError, RuntimeError, ValueError) as exc:  # h5py raises RuntimeError on a damaged superblock
+        if not _open_for_write(exc):
+            first = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+            raise SessionFileError(f"{p}: not a readable HDF5 file ({first})") from None
         try:  # being written, or left open by a crash
-            h5 = h5py.File(p, "r", libver="latest", swmr=True)
-        except (OSError, RuntimeError, ValueError) as exc:
-            raise SessionFileError(f"{p}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]})") from None
+            h5 = h5py.File(p, "r", libver="latest", swmr=True, locking=False)
+        except (OSError, RuntimeError, ValueError) as exc2:
+            first = (str(exc2).splitlines() or [type(exc2).__name__])[0][:120]
+            raise SessionFileError(f"{p}: not a readable HDF5 file ({first})") from None
     try:
         return _validate(p, h5)
     except SessionFileError:

@@ -8,12 +8,24 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, rig_env, run_rig
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def rig_env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def run_rig(*args, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rig", *map(str, args)], cwd=ROOT, env=rig_env(),
+                          capture_output=True, text=True, timeout=timeout)
 
 resource = pytest.importorskip("resource")
 
