@@ -97,7 +97,8 @@ class SimRig:
         self.running = False
         self.t0 = 0.0
         self.faults = FaultInjector(parse_faults(spec.options.get("faults"), [c.name for c in spec.ai_channels]),
-                                    self.fs, [c.name for c in spec.ai_channels], self.ranges)
+                                    self.fs, [c.name for c in spec.ai_channels], self.ranges,
+                                    self.noise_v_rms, spec.seed)
         self.lost = False  # device-lost fault struck: every call fails from now on
         self.held_after_loss_v: np.ndarray | None = None  # what the D/A holds after the loss
         self.last_played_v = np.zeros(len(spec.ao_channels))

@@ -20,6 +20,9 @@ Kinds and what the simulated card does (each mirrors how the hardware reports it
 ``stuck``        sensor ``channel`` freezes at its last value.
 ``saturated``    sensor ``channel`` sits at the top of its range (the conditioner is saturated).
 ``nan``          sensor ``channel`` returns NaN (a broken conversion).
+``dead``         sensor ``channel`` no longer responds (broken cable): only the converter's noise
+                 floor is read. A session cannot tell this from a quiet sensor; ``rig check`` can
+                 (no coherence with the drive). Alias ``dead-channel``.
 ``slow-disk``    every write of the session file takes ``duration_s`` longer (default 0.2 s).
 """
 from __future__ import annotations
@@ -31,8 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-KINDS = ("device-lost", "underrun", "overrun", "latency", "stuck", "saturated", "nan", "slow-disk")
-CHANNEL_KINDS = ("stuck", "saturated", "nan")
+KINDS = ("device-lost", "underrun", "overrun", "latency", "stuck", "saturated", "nan", "dead", "slow-disk")
+CHANNEL_KINDS = ("stuck", "saturated", "nan", "dead")
+ALIASES = {"dead-channel": "dead"}
 KEYS = ("kind", "at_s", "channel", "duration_s", "every_s", "origin")
 DEFAULT_DURATION_S = {"latency": 0.05, "slow-disk": 0.2}
 CLI_PATTERN = re.compile(r"^(?P<kind>[A-Za-z_-]+)(?:@(?P<at>[^:]+))?(?::(?P<channel>.+))?$")
@@ -86,9 +90,11 @@ def parse_faults(raw, ai_names: list[str]) -> list[Fault]:
         if unknown:
             raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(KEYS[:-1])})")
         kind = entry.get("kind")
-        if not isinstance(kind, str) or kind.replace("_", "-").lower() not in KINDS:
+        norm = ALIASES.get(kind.replace("_", "-").lower(), kind.replace("_", "-").lower()) \
+            if isinstance(kind, str) else None
+        if norm not in KINDS:
             raise ValueError(f"{where}: kind = {kind!r}: must be one of {', '.join(KINDS)}")
-        kind = kind.replace("_", "-").lower()
+        kind = norm
         values = {}
         for key in ("at_s", "duration_s", "every_s"):
             v = entry.get(key, DEFAULT_DURATION_S.get(kind, 0.0) if key == "duration_s" else 0.0)
@@ -113,8 +119,11 @@ class FaultInjector:
 
     All positions are samples of the session (the rig's consumed-sample counter)."""
 
-    def __init__(self, faults: list[Fault], fs: float, ai_names: list[str], ranges_v: np.ndarray):
+    def __init__(self, faults: list[Fault], fs: float, ai_names: list[str], ranges_v: np.ndarray,
+                 noise_v_rms: float = 0.0, seed: int = 0):
         self.faults = list(faults)
+        self.noise_v_rms = float(noise_v_rms)
+        self._rng = np.random.default_rng([seed, 104729])
         self.fs = float(fs)
         self.ai_names = list(ai_names)
         self.ranges_v = np.asarray(ranges_v, dtype=float)
@@ -178,6 +187,8 @@ class FaultInjector:
                 volts[first:, ch] = self._stuck_value[i]
             elif f.kind == "saturated":
                 volts[first:, ch] = self.ranges_v[ch]
+            elif f.kind == "dead":
+                volts[first:, ch] = self.noise_v_rms * self._rng.standard_normal(len(volts) - first)
             else:
                 volts[first:, ch] = np.nan
         return volts
