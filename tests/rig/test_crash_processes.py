@@ -75,13 +75,15 @@ def watch(out, seconds, startup_s=90.0):
     return seen
 
 
-def planned_drive(out, n):
-    from signals.drive import Excitation, ExcitationSpec
+def planned_drive(out, n, duration_s=None):
+    """The planned drive regenerated independently from the session's config files."""
+    from rig.config import load_config
+    from rig.setup import excitation_spec
+    from signals.drive import Excitation
 
-    with h5py.File(out, "r", libver="latest", swmr=True) as f:
-        spec = ExcitationSpec(**{k: v for k, v in json.loads(f.attrs["excitation_json"]).items()
-                                 if k not in ("delay_s", "speed_model_kmh")})
-    return Excitation(spec).block(0, n)[1]
+    overrides = {"session.duration_s": duration_s} if duration_s else {}
+    cfg = load_config(None, out.parent / "session.toml", overrides)
+    return Excitation(excitation_spec(cfg)).block(0, n)[1]
 
 
 def test_sigkill_leaves_a_readable_file_missing_at_most_the_last_second(tmp_path):
@@ -172,7 +174,7 @@ def test_full_disk_still_ramps_down_and_closes_the_file(tmp_path):
         kinds = [k.decode() for k in f["events"]["kind"]]
     assert "abort" in kinds and kinds[-1] == "stop"
     assert np.all(ao[-1] == 0.0) and n_ai == len(ao)  # the ramp-down itself is in the reserve
-    planned = planned_drive(out, len(ao))
+    planned = planned_drive(out, len(ao), 120.0)
     a = len(ao) - int(0.5 * FS)
     np.testing.assert_allclose(ao[:a], planned[:a], rtol=1e-6, atol=1e-7)
     assert os.path.getsize(out) < 7_000_000
