@@ -70,7 +70,11 @@ def long_session_rss(duration_s: float = 7200.0, sample_period_s: float = 30.0, 
         wall = time.monotonic() - t0
         stop.set()
         thread.join(1.0)
-        samples.append((result.n_samples / cfg.session.sample_rate_hz, rss_bytes()))
+        final = (result.n_samples / cfg.session.sample_rate_hz, rss_bytes())
+        if samples and samples[-1][0] >= final[0]:
+            samples[-1] = final  # the sampler already caught the end: one sample per session time
+        else:
+            samples.append(final)
         size = out.stat().st_size
     finally:
         stop.set()
