@@ -24,7 +24,7 @@ from rig.cli import main
 from rig.config import default_path
 
 MAX_EXAMPLES = 60
-SETTINGS = dict(max_examples=MAX_EXAMPLES, deadline=None, database=None,
+SETTINGS = dict(max_examples=MAX_EXAMPLES, deadline=None, database=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 BASE_SESSION = """
