@@ -102,6 +102,7 @@ class SimRig:
         self.lost = False  # device-lost fault struck: every call fails from now on
         self.held_after_loss_v: np.ndarray | None = None  # what the D/A holds after the loss
         self.last_played_v = np.zeros(len(spec.ao_channels))
+        self._rearm = False
         self.played_tail: deque[np.ndarray] = deque(maxlen=64)  # the last played blocks (a scope on the D/A)
         self.amplifier_enabled = False
         self.amplifier_disabled_at: int | None = None  # consumed-sample count when the amplifier went off
@@ -146,13 +147,18 @@ class SimRig:
 
     def _check_dry(self) -> None:
         """Real time: the D/A plays by the wall clock; if it has run past everything written, the
-        buffer ran dry (an underrun, reported by the next write). The stream then re-arms."""
+        buffer ran dry (an underrun, reported by the next write). The stream then stops and
+        restarts with the following write (its clock re-armed at that moment)."""
         if not (self.spec.realtime and self.running):
             return
         available = self.consumed + self.fifo_samples
+        if self._rearm:  # the stream stopped on the underrun and restarts with this write
+            self._rearm = False
+            self.t0 = time.monotonic() - available / self.fs
+            return
         due = (time.monotonic() - self.t0) * self.fs
         if due > available + 1:
-            self.t0 = time.monotonic() - available / self.fs
+            self._rearm = True
             raise OutputUnderrunError(f"simulated rig: output buffer ran dry at sample {available} "
                                       f"({(due - available) / self.fs:.3f} s late)")
 
