@@ -99,6 +99,9 @@ def run(args) -> int:
         lines.append(f"FAULT {f['channel'] or '(backend)'}: {f['kind']}: {f['detail']}")
     lines.append("check FAILED: fix the faults before a full-level session" if report["faults"] else "check passed")
     print("\n".join(lines))
+    from rig.pretest_gate import write_stamp
+
+    write_stamp(cfg, not report["faults"], report["faults"])
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report, indent=2, default=float))

@@ -26,6 +26,8 @@ def add_arguments(p) -> None:
     p.add_argument("--gui", action="store_true", help="open the live view (the simulated rig then runs in real time)")
     p.add_argument("--realtime", action="store_true", help="pace the simulated rig at real time")
     p.add_argument("--no-plot", action="store_true", help="skip the quick-look PSD figure after the session")
+    p.add_argument("--skip-pretest", action="store_true",
+                   help="run on hardware without a recent passing `rig check` of this rig (not recommended)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:CHANNEL]",
                    help="inject a fault into the simulated rig (repeatable): device-lost, underrun, overrun, "
                         "latency, stuck, saturated, nan, slow-disk; e.g. --fault nan@2.5:carbody_centre_z")
@@ -100,6 +102,10 @@ def run(args) -> int:
     from rig.runner import prepare, run_prepared
 
     cfg = with_faults(load_config(args.rig, args.session, overrides_from_args(args)), getattr(args, "fault", []))
+    if cfg.rig.backend != "sim" and not args.skip_pretest:
+        from rig.pretest_gate import require_recent_pass
+
+        require_recent_pass(cfg)  # a full-level session on hardware needs a passing pre-test
     out = Path(args.out) if args.out else default_out()
     if out.suffix.lower() not in (".h5", ".hdf5"):
         from rig.cli import UsageError

@@ -11,11 +11,21 @@ from rig.config import default_path
 from test_conformance import timing_match
 
 
-def test_rig_run_on_the_bmcm_stand_in_records_the_applied_drive(rig_cli, tmp_path, libad4_path):
+def test_rig_run_on_the_bmcm_stand_in_records_the_applied_drive(rig_cli, tmp_path, libad4_path, monkeypatch):
+    monkeypatch.setenv("RIG_STATE_DIR", str(tmp_path / "state"))
     rig = tmp_path / "rig.toml"
     rig.write_text(default_path("sim-rig.toml").read_text()
                    + f'\n[backend.bmcm]\nlibrary_path = "{libad4_path}"\nenable_bit = 0\n')
     out = tmp_path / "s.h5"
+    # the pre-test gate: no full-level session on hardware before a passing `rig check`
+    proc = rig_cli("run", "--rig", rig, "--backend", "bmcm", "--duration", "4", "--out", out, "--no-plot")
+    assert proc.returncode == 2 and "rig check" in proc.stderr and not out.exists(), proc.stderr
+    # The stand-in's accelerometer inputs are tones, not driven by the shakers, so `rig check` cannot
+    # pass on it (it names them dead): record a passing pre-test of this rig as the check would.
+    from rig.config import load_config
+    from rig.pretest_gate import write_stamp
+
+    write_stamp(load_config(rig, None, {"rig.backend": "bmcm"}), True, [])
     proc = rig_cli("run", "--rig", rig, "--backend", "bmcm", "--duration", "4", "--out", out, "--no-plot")
     assert proc.returncode == 0, proc.stderr
     with h5py.File(out, "r") as f:

@@ -126,3 +126,39 @@ def test_check_bad_input_is_one_line_exit_2(rig_cli, tmp_path):
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     proc = rig_cli("check", "--rig", tmp_path / "missing.toml")
     assert proc.returncode == 2 and "missing.toml" in proc.stderr
+
+
+def test_a_failed_check_refuses_the_hardware_session(rig_cli, tmp_path, libad4_path, monkeypatch):
+    """Swapped loopback wiring fails the pre-test; `rig run` on that rig is then refused (exit 2,
+    one line naming the faulty channels, nothing written)."""
+    monkeypatch.setenv("RIG_STATE_DIR", str(tmp_path / "state"))
+    rig = _rig_file(tmp_path, f'[backend.bmcm]\nlibrary_path = "{libad4_path}"')
+    out = tmp_path / "s.h5"
+    monkeypatch.setenv("LIBAD_STANDIN_LOOPBACK", "15:2,16:1")
+    assert rig_cli("check", "--rig", rig, "--backend", "bmcm", "--duration", "2").returncode == 1
+    proc = rig_cli("run", "--rig", rig, "--backend", "bmcm", "--duration", "6", "--out", out, "--no-plot")
+    assert proc.returncode == 2 and "FAILED" in proc.stderr and "drive_front_loopback" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_pretest_gate_needs_a_recent_pass_of_the_same_rig(tmp_path, monkeypatch):
+    import dataclasses
+
+    from rig.config import ConfigError, load_config
+    from rig.pretest_gate import MAX_AGE_H, require_recent_pass, write_stamp
+
+    monkeypatch.setenv("RIG_STATE_DIR", str(tmp_path / "state"))
+    cfg = load_config(overrides={"rig.backend": "bmcm"})
+    with pytest.raises(ConfigError, match="no pre-test on record"):
+        require_recent_pass(cfg)
+    write_stamp(cfg, True, [])
+    require_recent_pass(cfg)  # passes now
+    import time
+
+    with pytest.raises(ConfigError, match="h old"):
+        require_recent_pass(cfg, now=time.time() + (MAX_AGE_H + 1) * 3600)
+    # another calibration is another rig: its pass does not carry over
+    other = dataclasses.replace(cfg, channels=(dataclasses.replace(cfg.channels[0], sensitivity_v_per_unit=2.0),
+                                               *cfg.channels[1:]))
+    with pytest.raises(ConfigError, match="no pre-test on record"):
+        require_recent_pass(other)
