@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
     p.add_argument("--gui", action="store_true", help="open the live view (the simulated rig then runs in real time)")
     p.add_argument("--realtime", action="store_true", help="pace the simulated rig at real time")
     p.add_argument("--no-plot", action="store_true", help="skip the quick-look PSD figure after the session")
+    p.add_argument("--confirm-gain", type=float, metavar="A_PER_V",
+                   help="confirm the amplifier's hand-set gain (needed when [amplifier] confirm_gain = true "
+                        "and no terminal is there to ask)")
     p.add_argument("--skip-pretest", action="store_true",
                    help="run on hardware without a recent passing `rig check` of this rig (not recommended)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:CHANNEL]",
@@ -97,11 +100,31 @@ def default_out() -> Path:
     return Path("rig-output") / f"session-{stamp}.h5"
 
 
+def confirm_gain(cfg, given_a_per_v: float | None) -> None:
+    """The operator confirms the manual amplifier's gain: by ``--confirm-gain`` or at the terminal."""
+    from rig.config import ConfigError
+
+    want = cfg.amplifier.gain_a_per_v
+    if given_a_per_v is None and sys.stdin.isatty():
+        answer = input(f"Amplifier gain knob set to {want:g} A/V? [y/N] ").strip().lower()
+        if answer in ("y", "yes"):
+            return
+        raise ConfigError(f"{cfg.rig_file}: [amplifier] gain_a_per_v = {want:g} not confirmed by the operator")
+    if given_a_per_v is None:
+        raise ConfigError(f"{cfg.rig_file}: [amplifier] confirm_gain = true: confirm the hand-set gain with "
+                          f"--confirm-gain {want:g}")
+    if abs(given_a_per_v - want) > 1e-9 * max(abs(want), 1.0):
+        raise ConfigError(f"--confirm-gain {given_a_per_v:g}: differs from [amplifier] gain_a_per_v = {want:g} "
+                          f"in {cfg.rig_file}; set the knob and the config alike")
+
+
 def run(args) -> int:
     from rig.config import load_config
     from rig.runner import prepare, run_prepared
 
     cfg = with_faults(load_config(args.rig, args.session, overrides_from_args(args)), getattr(args, "fault", []))
+    if cfg.amplifier.confirm_gain and cfg.rig.backend != "sim":
+        confirm_gain(cfg, args.confirm_gain)
     if cfg.rig.backend != "sim" and not args.skip_pretest:
         from rig.pretest_gate import require_recent_pass
 

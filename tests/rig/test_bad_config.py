@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import shutil
+import subprocess
 
 import pytest
 
@@ -63,3 +64,21 @@ def test_over_limit_drive_is_refused_before_output(rig_cli, tmp_path):
 def test_bad_cli_argument(rig_cli, tmp_path):
     proc = rig_cli("run", "--duration", "abc")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_manual_amplifier_gain_must_be_confirmed_on_hardware(rig_cli, tmp_path, monkeypatch):
+    """examples/bmcm-rig.toml asks the operator to confirm the hand-set gain before any hardware is opened."""
+    from pathlib import Path
+
+    rig = Path(__file__).resolve().parents[2] / "examples" / "bmcm-rig.toml"
+    out = tmp_path / "s.h5"
+    proc = rig_cli("run", "--rig", rig, "--out", out, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "--confirm-gain 0.1" in proc.stderr and not out.exists()
+    proc = rig_cli("run", "--rig", rig, "--confirm-gain", "0.2", "--out", out, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "differs" in proc.stderr
+    # confirmed: the next gate is the pre-test, then the (here absent) vendor library
+    monkeypatch.setenv("RIG_STATE_DIR", str(tmp_path / "state"))
+    proc = rig_cli("run", "--rig", rig, "--confirm-gain", "0.1", "--skip-pretest", "--out", out,
+                   stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "libad4" in proc.stderr.lower() and not out.exists(), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
