@@ -17,28 +17,31 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import signal as _signal
+
+from analysis.spectra import WelchParams
+from analysis.streaming_spectra import CsdAccumulator, psd_from_csd
 from scipy import stats as _stats
 
 from signals import fra
 
 
 class WelchAccumulator:
-    """Streaming Welch PSD of ``n_columns`` signals; ``add(start, block)`` in order, ``result()``."""
+    """Streaming Welch PSD of ``n_columns`` signals; ``add(block)`` in order, ``result()``.
+
+    The auto-spectra of :class:`analysis.streaming_spectra.CsdAccumulator` (Hann, 50 %
+    overlap, no detrending)."""
 
     def __init__(self, sample_rate_hz: float, nperseg: int, n_columns: int = 2):
         self.fs, self.nperseg, self.hop = float(sample_rate_hz), int(nperseg), int(nperseg) // 2
-        self.window = _signal.get_window("hann", self.nperseg)
-        self._buf = np.zeros((0, n_columns))
-        self._sum = np.zeros((self.nperseg // 2 + 1, n_columns))
-        self.n_segments = 0
+        params = WelchParams(nperseg=self.nperseg, noverlap=self.nperseg - self.hop, window="hann", detrend="none")
+        self._csd = CsdAccumulator(n_columns, self.fs, params)
+
+    @property
+    def n_segments(self) -> int:
+        return self._csd.n_segments
 
     def add(self, block: np.ndarray) -> None:
-        self._buf = np.vstack([self._buf, np.asarray(block, dtype=float)])
-        while len(self._buf) >= self.nperseg:
-            seg = self._buf[:self.nperseg] * self.window[:, None]
-            self._sum += np.abs(np.fft.rfft(seg, axis=0)) ** 2
-            self.n_segments += 1
-            self._buf = self._buf[self.hop:]
+        self._csd.feed(np.asarray(block, dtype=float))
 
     def __call__(self, start: int, z0: np.ndarray, volts: np.ndarray) -> None:  # Excitation.scan consumer
         self.add(z0)
@@ -47,9 +50,8 @@ class WelchAccumulator:
         """(frequency_hz (n_f,), psd (n_f, n_col)) one-sided density; needs >= 1 segment."""
         if self.n_segments == 0:
             raise ValueError("not enough samples for one Welch segment")
-        psd = self._sum / self.n_segments / (self.fs * np.sum(self.window**2))
-        psd[1:-1 if self.nperseg % 2 == 0 else None] *= 2.0
-        return np.fft.rfftfreq(self.nperseg, 1.0 / self.fs), psd
+        f, S = self._csd.result()
+        return f, psd_from_csd(S)
 
 
 def default_nperseg(sample_rate_hz: float, n_samples: int, resolution_hz: float = 1.0 / 16) -> int:
