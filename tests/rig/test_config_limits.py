@@ -32,6 +32,14 @@ CASES = {
     "seed 2^64": ("session", "", "seed = 18446744073709551616\n", "seed", "64-bit"),
     "5000 digits": ("session", "", "seed = " + "7" * 5000 + "\n", None, "more than 4300 digits"),
     "deep array": ("session", "", "x = " + "[" * 3000 + "]" * 3000 + "\n", None, "nested too deeply"),
+    "sim noise negative": ("rig", "noise_v_rms = 2e-5", "noise_v_rms = -1.0", "noise_v_rms", "[0, 1] V"),
+    "sim buffer zero": ("rig", "noise_v_rms = 2e-5", "noise_v_rms = 2e-5\noutput_buffer_s = 0.0", "output_buffer_s",
+                        "[0.01, 60] s"),
+    "sim bits fractional": ("rig", "noise_v_rms = 2e-5", "noise_v_rms = 2e-5\nresolution_bits = 12.5", "resolution_bits",
+                            "an integer in [8, 32]"),
+    "bmcm run 0": ("rig", "[backend.sim]", "[backend.bmcm]\nrun_s = 0.0\n\n[backend.sim]", "run_s", "[0.001, 10] s"),
+    "ni watchdog inf": ("rig", "[backend.sim]", "[backend.nidaqmx]\nwatchdog_s = inf\n\n[backend.sim]", "watchdog_s",
+                        "[0, 10] s"),
     "deep table": ("session", "", "x = " + "{a = " * 40 + "1" + "}" * 40 + "\n", "x.a.a", "nested more than 32"),
 }
 
