@@ -23,25 +23,11 @@ for p in (ROOT, ROOT / "tests"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-SESSION = """
-[session]
-duration_s = 30.0
-sample_rate_hz = 2000.0
-block_size = 200
-seed = 4
-ramp_s = 0.5
-"""
-
-
 def one(how: str, extra: list[str]) -> dict:
-    from signal_endings import PtyProcess, child_env, read_ending, wait_for_samples
+    from signal_endings import read_ending, start_realtime_session, wait_for_samples
 
     with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        (d / "session.toml").write_text(SESSION)
-        out = d / "s.h5"
-        proc = PtyProcess(["run", d / "session.toml", "--out", out, "--no-plot", "--realtime", *extra],
-                          child_env({"HOME": str(d)}))
+        proc, out = start_realtime_session(Path(d), *extra)
         try:
             wait_for_samples(out, 4000, proc=proc)
             if extra:

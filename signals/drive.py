@@ -236,16 +236,22 @@ class Excitation:
 
         Each ``consumer(start, z0, volts)`` sees every block in order. Returns the exact
         statistics ``{"z0_m": {...}, "volts": {...}}`` (rms, peak, crest factor per column)."""
-        fresh = Excitation(self.spec)
-        z_stats, v_stats = RunningStats(), RunningStats()
-        for start in range(0, self.spec.n_samples, block_samples):
-            z0, volts = fresh.block(start, min(block_samples, self.spec.n_samples - start))
-            z_stats.add(z0)
-            v_stats.add(volts)
-            for consumer in consumers:
-                consumer(start, z0, volts)
-        return {"z0_m": z_stats.as_dict(), "volts": v_stats.as_dict()}
+        return scan_blocks(Excitation(self.spec).block, self.spec.n_samples, consumers, block_samples)
 
     def peak_volts(self, block_samples: int = 65536) -> float:
         """Largest |volts| over the whole session (streams once through a fresh copy)."""
         return float(max(self.scan(block_samples=block_samples)["volts"]["peak"]))
+
+
+def scan_blocks(block, n_samples: int, consumers=(), block_samples: int = 65536) -> dict:
+    """Call ``block(start, n) -> (z0, volts)`` over ``n_samples`` in order, feeding every
+    ``consumer(start, z0, volts)``; returns the exact statistics ``{"z0_m": {...}, "volts": {...}}``
+    (rms, peak, crest factor per column). ``block`` must belong to a fresh, unshared source."""
+    z_stats, v_stats = RunningStats(), RunningStats()
+    for start in range(0, n_samples, block_samples):
+        z0, volts = block(start, min(block_samples, n_samples - start))
+        z_stats.add(z0)
+        v_stats.add(volts)
+        for consumer in consumers:
+            consumer(start, z0, volts)
+    return {"z0_m": z_stats.as_dict(), "volts": v_stats.as_dict()}

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from signals.calibration import DriveCalibration
-from signals.drive import RunningStats, raised_cosine_envelope
+from signals.drive import raised_cosine_envelope, scan_blocks
 from signals.excitations.base import Excitation
 
 
@@ -91,15 +91,7 @@ class DriveSource:
         """Stream the whole session once through a fresh copy (this one is untouched); each
         ``consumer(start, z0, volts)`` sees every block in order. Returns the exact statistics
         ``{"z0_m": {...}, "volts": {...}}`` (rms, peak, crest factor per column)."""
-        fresh = self.fresh()
-        z_stats, v_stats = RunningStats(), RunningStats()
-        for start in range(0, self.n_samples, block_samples):
-            z0, volts = fresh.block(start, min(block_samples, self.n_samples - start))
-            z_stats.add(z0)
-            v_stats.add(volts)
-            for consumer in consumers:
-                consumer(start, z0, volts)
-        return {"z0_m": z_stats.as_dict(), "volts": v_stats.as_dict()}
+        return scan_blocks(self.fresh().block, self.n_samples, consumers, block_samples)
 
     def peak_volts(self, block_samples: int = 65536) -> float:
         return float(max(self.scan(block_samples=block_samples)["volts"]["peak"]))

@@ -17,6 +17,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: the session every signal-ending run uses: 30 s at 2 kHz, so that a signal finds it running
+SESSION = """
+[session]
+duration_s = 30.0
+sample_rate_hz = 2000.0
+block_size = 200
+seed = 4
+ramp_s = 0.5
+"""
+
 
 def child_env(extra: dict | None = None) -> dict:
     env = dict(os.environ)
@@ -132,3 +142,14 @@ def assert_ramped_to_zero(ao: np.ndarray, abort_t: float, fs: float, ramp_max_s:
     # a falling envelope: the last tenth of the ramp is far below the level at the request
     n = len(tail)
     assert tail[int(0.9 * n):].max() < 0.1 * before
+
+
+def start_realtime_session(folder: Path, *extra) -> tuple["PtyProcess", Path]:
+    """Write :data:`SESSION` into ``folder`` and start ``rig run --realtime`` on it under a
+    pseudo-terminal, HOME and XDG_STATE_HOME inside ``folder``; returns (process, output file)."""
+    folder = Path(folder)
+    (folder / "session.toml").write_text(SESSION)
+    out = folder / "s.h5"
+    env = child_env({"HOME": str(folder), "XDG_STATE_HOME": str(folder / "state")})
+    proc = PtyProcess(["run", folder / "session.toml", "--out", out, "--no-plot", "--realtime", *extra], env)
+    return proc, out

@@ -10,28 +10,16 @@ import subprocess
 import sys
 import time
 
-import h5py
 import pytest
 
-from signal_endings import ROOT, PtyProcess, assert_ramped_to_zero, child_env, read_ending, wait_for_samples
+from signal_endings import (ROOT, SESSION, assert_ramped_to_zero, child_env, read_ending, start_realtime_session,
+                            wait_for_samples)
 
 FS = 2000.0
-SESSION = """
-[session]
-duration_s = 30.0
-sample_rate_hz = 2000.0
-block_size = 200
-seed = 4
-ramp_s = 0.5
-"""
 
 
 def start(tmp_path, *extra):
-    (tmp_path / "session.toml").write_text(SESSION)
-    out = tmp_path / "s.h5"
-    env = child_env({"HOME": str(tmp_path), "XDG_STATE_HOME": str(tmp_path / "state")})
-    proc = PtyProcess(["run", tmp_path / "session.toml", "--out", out, "--no-plot", "--realtime", *extra], env)
-    return proc, out
+    return start_realtime_session(tmp_path, *extra)
 
 
 def check_signal_ending(out, name: str, kind: str) -> dict:
