@@ -80,6 +80,15 @@ def read_holder(path: Path) -> int | None:
         return None
 
 
+def dead_writer(path: str | Path) -> int | None:
+    """The pid of ``path``'s last writer if it left its pid file and is no longer running, else None.
+
+    Reads the pid file only and never takes the lock (for readers such as the viewer, which must
+    not get in a starting writer's way). A pid reused by another process counts as running."""
+    pid = read_holder(Path(path))
+    return pid if pid is not None and pid != os.getpid() and not _pid_alive(pid) else None
+
+
 class WriterLock:
     """Exclusive writer lock of one session file (see the module docstring).
 

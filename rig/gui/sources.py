@@ -25,6 +25,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from rig.outpath import dead_writer
 from rig.recorder import read_status
 
 
@@ -114,6 +115,11 @@ class FileSource:
         self._last_avail = -1
         self.following = self.sf.status == "recording"
         self.final_status = None if self.following else self.sf.status
+        gone = dead_writer(self.path) if self.following else None
+        if gone is not None:  # killed or crashed: show what it recorded, do not wait for more
+            self.following = False
+            self.final_status = (f"writer gone (pid {gone} not running): "
+                                 f"rig recover {self.path.name}")
         self.speed = float(speed)
         self.block = int(block_samples)
         self.fs = self.sf.sample_rate_hz

@@ -53,9 +53,29 @@ def test_corrupt_chunk_ends_the_replay_with_an_error(recorded, tmp_path):
     assert not png.exists()
 
 
-def test_following_a_crash_file_gives_up_when_no_sample_comes(recorded):
+def test_a_crash_file_whose_writer_is_dead_is_not_followed(recorded):
+    """The killed writer left its pid file: the viewer shows what was recorded at once and names
+    `rig recover`, instead of following a writer that is gone."""
+    from rig.outpath import lock_paths, read_holder
+
+    pid = read_holder(recorded["crashed"])
+    assert pid is not None and lock_paths(recorded["crashed"])[1].exists()
+    src = FileSource(recorded["crashed"], speed=0)
+    assert not src.following
+    assert f"pid {pid} not running" in src.status() and "rig recover crashed.h5" in src.status()
+    got = sum(len(b) for _, b in src.poll())
+    with h5py.File(recorded["crashed"], "r", locking=False) as f:
+        assert got == f["ai"].shape[0] > 0
+    assert src.finished
+    src.close()
+
+
+def test_following_a_crash_file_gives_up_when_no_sample_comes(recorded, tmp_path):
+    """Without the writer's pid file (a file copied from the rig's PC) only the staleness tells."""
+    copy = tmp_path / "crashed.h5"
+    copy.write_bytes(recorded["crashed"].read_bytes())
     now = [0.0]
-    src = FileSource(recorded["crashed"], speed=1.0, clock=lambda: now[0], stale_s=20.0)
+    src = FileSource(copy, speed=1.0, clock=lambda: now[0], stale_s=20.0)
     assert src.following and src.status().startswith("following")
     got = sum(len(b) for _, b in src.poll())
     assert got > 0
