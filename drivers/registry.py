@@ -36,6 +36,13 @@ def backend_factory(name: str):
     return getattr(module, func)
 
 
+def option_ranges(name: str) -> dict:
+    """The backend's numeric options as ``{key: (low, high, low_inclusive, unit)}`` (its module's
+    ``OPTION_RANGES``; empty if it declares none). Imports the backend module, not its vendor library."""
+    module_name = backend_factory(name).__module__
+    return dict(getattr(importlib.import_module(module_name), "OPTION_RANGES", {}))
+
+
 def open_backend(spec: BackendSpec) -> Backend:
     """Open the backend named by ``spec.name``."""
     return backend_factory(spec.name)(spec)

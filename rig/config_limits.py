@@ -52,30 +52,8 @@ CHANNEL_RANGES = {
     "abort_rms_units": (0.0, 1e9, False, "units"),
 }
 
-# [backend.<name>] numeric options: (low, high, low_inclusive, unit); absent keys are not checked.
-# A zero-length output buffer or a negative noise level is not a typo the backend can survive.
-BACKEND_RANGES = {
-    "sim": {
-        "noise_v_rms": (0.0, 1.0, True, "V"),
-        "resolution_bits": (8, 32, True, "bits"),
-        "output_buffer_s": (0.01, 60.0, True, "s"),
-    },
-    "bmcm": {
-        "run_s": (0.001, 10.0, True, "s"),
-        "max_buffer_s": (0.1, 600.0, True, "s"),
-        "buffer_s": (0.01, 60.0, True, "s"),
-        "underrun_ramp_s": (0.0, 5.0, True, "s"),
-        "max_missed_update_share": (0.0, 1.0, True, ""),
-    },
-    "nidaqmx": {
-        "ai_buffer_s": (0.01, 600.0, True, "s"),
-        "ao_buffer_s": (0.01, 60.0, True, "s"),
-        "prefill_blocks": (1, 1000, True, "blocks"),
-        "write_timeout_s": (0.01, 600.0, True, "s"),
-        "watchdog_s": (0.0, 10.0, True, "s (0 = off)"),
-    },
-}
-INTEGER_OPTIONS = {"resolution_bits", "prefill_blocks"}
+# Backend options are declared by each backend (``OPTION_RANGES`` in its module, read through
+# drivers.registry.option_ranges); a range of two integers asks for an integer.
 
 
 class LimitError(ValueError):
@@ -137,14 +115,16 @@ def check_config(cfg) -> tuple[str, str] | None:
                 check_value(f"channels[{i}] ({ch.name})", key, getattr(ch, key), *spec)
             except LimitError as exc:
                 return cfg.rig_file, str(exc)
-    for backend, ranges in BACKEND_RANGES.items():
-        options = cfg.backend_options.get(backend)
-        if not isinstance(options, dict):
-            continue
-        for key, spec in ranges.items():
+    from drivers.registry import BACKENDS, option_ranges
+
+    for backend, options in cfg.backend_options.items():
+        if backend not in BACKENDS or not isinstance(options, dict):
+            continue  # an unknown backend table is reported by the backend's own checks
+        for key, spec in option_ranges(backend).items():
             value = options.get(key)
             try:
-                if key in INTEGER_OPTIONS and value is not None and not isinstance(value, int):
+                integer = isinstance(spec[0], int) and isinstance(spec[1], int)
+                if integer and value is not None and (isinstance(value, bool) or not isinstance(value, int)):
                     raise LimitError(f"[backend.{backend}] {key} = {fmt(value)}: must be an integer in "
                                      f"{_interval(*spec)}")
                 check_value(f"backend.{backend}", key, value, *spec)

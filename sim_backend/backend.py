@@ -37,6 +37,9 @@ from sim_backend.rig_units import draw, parse_unit, with_perturbation
 AI_RANGES_V = (1.024, 2.048, 5.12, 10.24)
 KNOWN_OPTIONS = {"noise_v_rms", "resolution_bits", "output_buffer_s", "fidelity", "faults", "unit", "perturb",
                  "hardware"}
+#: numeric options' (low, high, low_inclusive, unit), checked with the config (drivers.registry.option_ranges)
+OPTION_RANGES = {"noise_v_rms": (0.0, 1.0, True, "V"), "resolution_bits": (8, 32, True, "bits"),
+                 "output_buffer_s": (0.01, 60.0, True, "s")}
 FIDELITIES = ("model", "independent")
 FORCE_LOCATIONS = ("force:shaker_front", "force:shaker_rear")  # stinger force on each bogie, N
 CURRENT_LOCATIONS = ("current:shaker_front", "current:shaker_rear")  # coil current, A (independent twin)

@@ -27,6 +27,10 @@ from drivers.bmcm.output import BmcmAnalogOutput
 from drivers.bmcm.scan import BmcmAnalogInput
 from drivers.interfaces import Backend, BackendSpec, ManualAmplifier
 
+#: numeric options' (low, high, low_inclusive, unit), checked with the config (drivers.registry.option_ranges)
+OPTION_RANGES = {"run_s": (0.001, 10.0, True, "s"), "max_buffer_s": (0.1, 600.0, True, "s"),
+                 "buffer_s": (0.01, 60.0, True, "s"), "underrun_ramp_s": (0.0, 5.0, True, "s"),
+                 "max_missed_update_share": (0.0, 1.0, True, "")}
 KNOWN_OPTIONS = {"library_path", "device", "serial", "enable_bit", "run_s", "max_buffer_s", "buffer_s",
                  "underrun_ramp_s", "amplifier", "driver", "max_missed_update_share"}
 

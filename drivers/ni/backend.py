@@ -22,6 +22,10 @@ from drivers.interfaces import Backend, BackendSpec, DriverNotInstalledError
 from drivers.ni.errors import NOT_INSTALLED, ni_call
 from drivers.ni.streams import Clock, NiAnalogInput, NiAnalogOutput
 
+#: numeric options' (low, high, low_inclusive, unit), checked with the config (drivers.registry.option_ranges)
+OPTION_RANGES = {"ai_buffer_s": (0.01, 600.0, True, "s"), "ao_buffer_s": (0.01, 60.0, True, "s"),
+                 "prefill_blocks": (1, 1000, True, "blocks"), "write_timeout_s": (0.01, 600.0, True, "s"),
+                 "watchdog_s": (0.0, 10.0, True, "s (0 = off)")}
 KNOWN_OPTIONS = {"device", "ai_buffer_s", "ao_buffer_s", "prefill_blocks", "write_timeout_s", "enable_line",
                  "amplifier", "api_module", "watchdog_s"}
 
