@@ -8,7 +8,9 @@
 - ``start_s``: where in the recording to begin (default 0).
 
 The recording's sample rate must equal this session's and it must hold ``start_s`` plus
-the session's duration. Samples are read block by block from the file (read-only,
+the session's duration, unless it is a periodic record (root attribute ``periodic = true``,
+as the drive ``rig run`` saves after a TWR control session, ``<session>-twr-drive.h5``): that
+is played over and over for as long as the session lasts, ``start_s`` shifting its phase. Samples are read block by block from the file (read-only,
 without a lock, so a file another process records is not disturbed). A replay of ``/ao``
 carries the earlier session's fades; this session's fades multiply them.
 """
@@ -51,7 +53,13 @@ class ReplayExcitation(Excitation):
                 raise ValueError(f"{self.file}: recorded at {fs:g} Hz, this session runs at {self.sample_rate_hz:g} Hz"
                                  f" (set [session] sample_rate_hz = {fs:g})")
             have = ds.shape[0]
-            if self.offset + self.n_samples > have:
+            self.periodic = bool(self._h5.attrs.get("periodic", False))
+            self._period = None
+            if self.periodic:  # one period, kept in memory (a TWR record: 16,384 x 2 samples)
+                if have < 2:
+                    raise ValueError(f"{self.file}: periodic /{dataset} holds {have} samples: need at least 2")
+                self._period = np.asarray(ds[:], dtype=float)
+            elif self.offset + self.n_samples > have:
                 raise ValueError(f"{self.file}: /{dataset} holds {have / fs:.6g} s; the session needs "
                                  f"{self.start_s:g} + {self.n_samples / fs:g} s (shorten duration_s)")
             self._ds = ds
@@ -81,7 +89,9 @@ class ReplayExcitation(Excitation):
     def block(self, start: int, n: int) -> np.ndarray:
         x = np.zeros((n, 2))
         lo, hi = start, min(start + n, self.n_samples)
-        if hi > lo:
+        if hi > lo and self._period is not None:
+            x[:hi - lo] = self._period[(self.offset + np.arange(lo, hi)) % len(self._period)]
+        elif hi > lo:
             x[:hi - lo] = self._ds[self.offset + lo:self.offset + hi]
         return x
 
@@ -89,7 +99,8 @@ class ReplayExcitation(Excitation):
         self._h5.close()
 
     def label(self) -> str:
-        return f"replay of /{self.dataset} from {Path(self.file).name}"
+        how = "periodic replay" if self.periodic else "replay"
+        return f"{how} of /{self.dataset} from {Path(self.file).name}"
 
 
 def _plain(v):

@@ -158,6 +158,27 @@ def test_replay_reads_the_recorded_dataset(tmp_path):
                              SessionContext(sample_rate_hz=2000.0, duration_s=1.0))
 
 
+def test_replay_of_a_periodic_record_repeats_it_for_the_whole_session(tmp_path):
+    """The file TWR control saves (`/ao` one period, `periodic = true`) plays on for as long as the
+    session lasts; start_s shifts the phase; the values are the record's, period after period."""
+    period = 1000
+    rec = np.column_stack([np.sin(2 * np.pi * np.arange(period) / period), np.arange(period) * 1e-3])
+    with h5py.File(tmp_path / "twr-drive.h5", "w") as h5:
+        h5.attrs["sample_rate_hz"], h5.attrs["periodic"] = FS, True
+        h5["ao"] = rec
+    e = registry.from_config("replay", {"file": str(tmp_path / "twr-drive.h5"), "dataset": "ao", "start_s": 0.25},
+                             ctx(20.0))  # 20,000 samples: 20 periods from one of 1,000
+    whole = np.concatenate([e.block(k, 777) for k in range(0, 20000, 777)])[:20000]
+    expected = np.tile(np.roll(rec, -250, axis=0), (20, 1))
+    np.testing.assert_array_equal(whole, expected)
+    assert "periodic replay" in e.label()
+    with h5py.File(tmp_path / "plain.h5", "w") as h5:  # the same record without the flag is too short
+        h5.attrs["sample_rate_hz"] = FS
+        h5["ao"] = rec
+    with pytest.raises(ValueError, match="holds 1 s"):
+        registry.from_config("replay", {"file": str(tmp_path / "plain.h5"), "dataset": "ao"}, ctx(20.0))
+
+
 def test_unknown_kind_names_the_known_ones():
     with pytest.raises(ValueError, match="known: fra, random, sweep, track_file, replay, pretest, sine"):
         registry.kind_class("chirp")
