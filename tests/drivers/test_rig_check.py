@@ -106,13 +106,38 @@ def test_check_names_a_faulty_accelerometer_on_the_simulated_rig(rig_cli, tmp_pa
 NO_TIMING_ABORT = "max_missed_update_share = 1.0"
 
 
-def test_check_on_the_bmcm_stand_in_finds_swapped_loopback_wiring(rig_cli, tmp_path, libad4_path, monkeypatch):
-    monkeypatch.setenv("LIBAD_STANDIN_LOOPBACK", "15:2,16:1")        # AO1 wired to AI16, AO2 to AI15
-    rig = _rig_file(tmp_path, f'[backend.bmcm]\nlibrary_path = "{libad4_path}"\n{NO_TIMING_ABORT}')
-    proc = rig_cli("check", "--rig", rig, "--backend", "bmcm", "--duration", "2", "--out", tmp_path / "c.json",
-                   "--record", tmp_path / "c.h5")
+@pytest.fixture(scope="module")
+def swapped_check(libad4_build, tmp_path_factory):
+    """One `rig check` on the bmcm stand-in with swapped loopback wiring (AO1 wired to AI16, AO2
+    to AI15), its own copy of the stand-in and its own state folder (where the failed pre-test is
+    recorded). Read-only: shared by the tests that judge its report and the refusal it causes."""
+    import os
+    import shutil
+
+    from tests.conftest import run_rig
+
+    d = tmp_path_factory.mktemp("swapped-check")
+    lib = d / "libad4.so"
+    shutil.copy(libad4_build, lib)
+    rig = _rig_file(d, f'[backend.bmcm]\nlibrary_path = "{lib}"\n{NO_TIMING_ABORT}')
+    saved = {k: os.environ.get(k) for k in ("LIBAD_STANDIN_LOOPBACK", "RIG_STATE_DIR")}
+    os.environ.update(LIBAD_STANDIN_LOOPBACK="15:2,16:1", RIG_STATE_DIR=str(d / "state"))
+    try:
+        proc = run_rig("check", "--rig", rig, "--backend", "bmcm", "--duration", "2", "--out", d / "c.json",
+                       "--record", d / "c.h5")
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return d, rig, proc
+
+
+def test_check_on_the_bmcm_stand_in_finds_swapped_loopback_wiring(swapped_check):
+    d, _, proc = swapped_check
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    faults = {(f["channel"], f["kind"]) for f in json.loads((tmp_path / "c.json").read_text())["faults"]}
+    faults = {(f["channel"], f["kind"]) for f in json.loads((d / "c.json").read_text())["faults"]}
     assert ("drive_front_loopback", "swapped") in faults and ("drive_rear_loopback", "swapped") in faults
     # the stand-in's accelerometer inputs carry fixed tones, not a response: not coherent with the drive
     assert ("carbody_centre_z", "dead") in faults
@@ -136,15 +161,14 @@ def test_check_bad_input_is_one_line_exit_2(rig_cli, tmp_path):
     assert proc.returncode == 2 and "missing.toml" in proc.stderr
 
 
-def test_a_failed_check_refuses_the_hardware_session(rig_cli, tmp_path, libad4_path, monkeypatch):
+def test_a_failed_check_refuses_the_hardware_session(rig_cli, swapped_check, tmp_path, monkeypatch):
     """Swapped loopback wiring fails the pre-test; `rig run` on that rig is then refused (exit 2,
     one line naming the faulty channels, nothing written)."""
-    monkeypatch.setenv("RIG_STATE_DIR", str(tmp_path / "state"))
-    rig = _rig_file(tmp_path, f'[backend.bmcm]\nlibrary_path = "{libad4_path}"\n{NO_TIMING_ABORT}')
-    out = tmp_path / "s.h5"
+    d, rig, check = swapped_check
+    monkeypatch.setenv("RIG_STATE_DIR", str(d / "state"))  # where that failed check was recorded
     monkeypatch.setenv("LIBAD_STANDIN_LOOPBACK", "15:2,16:1")
-    assert rig_cli("check", "--rig", rig, "--backend", "bmcm", "--duration", "2",
-                   "--record", tmp_path / "c.h5").returncode == 1
+    out = tmp_path / "s.h5"
+    assert check.returncode == 1, check.stdout + check.stderr
     proc = rig_cli("run", "--rig", rig, "--backend", "bmcm", "--duration", "6", "--out", out, "--no-plot")
     assert proc.returncode == 2 and "FAILED" in proc.stderr and "drive_front_loopback" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()

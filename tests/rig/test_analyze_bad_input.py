@@ -44,13 +44,39 @@ def test_truncated_dataset_storage_fails_cleanly(default_session_file, rig_cli, 
     _assert_refused(rig_cli("analyze", broken, "--out", out), out, "cut.h5")
 
 
-@pytest.mark.parametrize("args,fragments", [
+BAD_OPTIONS = [
     (("--channels", "carbody_centre_z", "no_such_channel"), ("--channels no_such_channel", "carbody_centre_z")),
     (("--band", "20", "3"), ("--band 20 3",)),
     (("--band", "3", "5000"), ("--band 3 5000", "Nyquist")),
     (("--nperseg", "4"), ("--nperseg 4",)),
-])
-def test_bad_options(default_session_file, rig_cli, tmp_path, args, fragments):
+]
+
+
+@pytest.fixture(scope="module")
+def bad_option_results(default_session_file, tmp_path_factory):
+    """Every case of BAD_OPTIONS through `rig analyze` in one child process (tests/batch_cli.py);
+    the plain `python -m rig analyze` path is checked for the first case by the test below."""
+    from tests.batch_cli import run_batch
+
+    work = tmp_path_factory.mktemp("bad-options")
+    outs = [work / f"out{i}" for i in range(len(BAD_OPTIONS))]
+    argvs = [["analyze", default_session_file, "--out", out, *args] for out, (args, _) in zip(outs, BAD_OPTIONS)]
+    return list(zip(run_batch(argvs, work), outs))
+
+
+class _Proc:  # what _assert_refused reads of a completed process
+    def __init__(self, rc: int, stderr: str):
+        self.returncode, self.stderr, self.stdout = rc, stderr, ""
+
+
+@pytest.mark.parametrize("i", range(len(BAD_OPTIONS)), ids=[" ".join(a) for a, _ in BAD_OPTIONS])
+def test_bad_options(bad_option_results, i):
+    res, out = bad_option_results[i]
+    _assert_refused(_Proc(res["rc"], res["stderr"]), out, *BAD_OPTIONS[i][1])
+
+
+def test_bad_option_through_a_real_process(default_session_file, rig_cli, tmp_path):
+    args, fragments = BAD_OPTIONS[0]
     out = tmp_path / "out"
     _assert_refused(rig_cli("analyze", default_session_file, "--out", out, *args), out, *fragments)
 

@@ -19,19 +19,47 @@ CASES = {
 }
 
 
+@pytest.fixture(scope="module")
+def bad_session_results(tmp_path_factory):
+    """Every case of CASES through `rig run` in one child process (tests/batch_cli.py); the
+    real-process path (`python -m rig`) is checked for the first case by the test below."""
+    from tests.batch_cli import run_batch
+
+    work = tmp_path_factory.mktemp("bad-session")
+    argvs, paths = [], {}
+    for i, case in enumerate(sorted(CASES)):
+        d = work / f"case{i}"
+        d.mkdir()
+        session, out = d / "session.toml", d / "s.h5"
+        session.write_text(CASES[case][0])
+        argvs.append(["run", session, "--out", out])
+        paths[case] = (session, out)
+    return {case: (res, *paths[case]) for case, res in zip(sorted(CASES), run_batch(argvs, work))}
+
+
+def _assert_bad_session_refused(returncode, stderr, session, out, needle):
+    assert returncode == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    assert str(session) in lines[0] and needle in lines[0]
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_bad_session_file(case, rig_cli, tmp_path):
+def test_bad_session_file(case, bad_session_results):
+    res, session, out = bad_session_results[case]
+    _assert_bad_session_refused(res["rc"], res["stderr"], session, out, CASES[case][1])
+
+
+def test_bad_session_file_through_a_real_process(rig_cli, tmp_path):
+    case = sorted(CASES)[0]
     text, needle = CASES[case]
     session = tmp_path / "session.toml"
     session.write_text(text)
     out = tmp_path / "s.h5"
     proc = rig_cli("run", session, "--out", out)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert str(session) in lines[0] and needle in lines[0]
-    assert not out.exists()
+    _assert_bad_session_refused(proc.returncode, proc.stderr, session, out, needle)
 
 
 def test_missing_file(rig_cli, tmp_path):

@@ -15,12 +15,12 @@ from tests.conftest import rig_env, run_rig
 
 def test_realtime_session_prints_progress_lines_when_not_on_a_terminal(tmp_path):
     out = tmp_path / "s.h5"
-    proc = run_rig("run", "--realtime", "--duration", "12", "--out", out, "--no-figures", timeout=120)
+    proc = run_rig("run", "--realtime", "--duration", "8", "--out", out, "--no-figures", timeout=120)
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("rig run:")]
-    assert len(lines) >= 2, proc.stderr  # every 5 s of a 12 s session, and the last one
-    elapsed = [float(re.match(r"rig run:\s+([\d.]+)/12.0 s", ln).group(1)) for ln in lines]
-    assert elapsed == sorted(elapsed) and elapsed[0] < 12.0 and elapsed[-1] == 12.0
+    assert len(lines) >= 2, proc.stderr  # every 5 s of an 8 s session (at 5 s), and the last one
+    elapsed = [float(re.match(r"rig run:\s+([\d.]+)/8.0 s", ln).group(1)) for ln in lines]
+    assert elapsed == sorted(elapsed) and elapsed[0] < 8.0 and elapsed[-1] == 8.0
     last = lines[-1]
     assert " done " in last and "level" in last
     # each limited channel with rms and peak against its limit (the packaged rig: 0.9 and 1.9 m/s^2)

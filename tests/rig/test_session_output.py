@@ -55,23 +55,58 @@ def test_existing_out_is_refused_and_overwrite_replaces_only_a_completed_session
         sorted(["precious.h5", kept.name])
 
 
-@pytest.mark.parametrize("command", [
+EARLIER_RESULTS_COMMANDS = [
     ["analyze", "{session}", "--no-figures", "--out", "{folder}"],
     ["model", "full", "--out", "{folder}"],
     ["excitation", "--duration", "5", "--out", "{folder}"],
     ["reproduce", "--quick", "--out", "{folder}"],
-])
-def test_output_folders_with_earlier_results_are_refused(tmp_path, default_session_file, command):
-    folder = tmp_path / "results"
+]
+
+
+def _folder_with_earlier_results(folder: Path) -> Path:
     folder.mkdir()
     earlier = folder / "earlier.json"
     earlier.write_text("{}")
-    args = [a.format(session=default_session_file, folder=folder) for a in command]
-    proc = run_rig(*args, cwd=tmp_path, timeout=120)
-    assert proc.returncode == 2
-    line = one_line(proc.stderr)
+    return earlier
+
+
+def _assert_folder_refused(returncode: int, stderr: str, folder: Path, earlier: Path) -> None:
+    assert returncode == 2
+    line = one_line(stderr)
     assert str(folder) in line and "--overwrite" in line
     assert [p.name for p in folder.iterdir()] == ["earlier.json"] and earlier.read_text() == "{}"
+
+
+@pytest.fixture(scope="module")
+def earlier_results_refusals(tmp_path_factory, default_session_file):
+    """Every command of EARLIER_RESULTS_COMMANDS in one child process (tests/batch_cli.py), each
+    on its own folder with earlier results; the plain `python -m rig` path is checked by the
+    test after the next."""
+    from tests.batch_cli import run_batch
+
+    work = tmp_path_factory.mktemp("earlier-results")
+    argvs, folders = [], []
+    for i, command in enumerate(EARLIER_RESULTS_COMMANDS):
+        folder = work / f"case{i}" / "results"
+        folder.parent.mkdir()
+        folders.append((folder, _folder_with_earlier_results(folder)))
+        argvs.append([a.format(session=default_session_file, folder=folder) for a in command])
+    return list(zip(run_batch(argvs, work), folders))
+
+
+@pytest.mark.parametrize("i", range(len(EARLIER_RESULTS_COMMANDS)),
+                         ids=[c[0] for c in EARLIER_RESULTS_COMMANDS])
+def test_output_folders_with_earlier_results_are_refused(earlier_results_refusals, i):
+    res, (folder, earlier) = earlier_results_refusals[i]
+    _assert_folder_refused(res["rc"], res["stderr"], folder, earlier)
+
+
+def test_output_folder_with_earlier_results_refused_through_a_real_process(tmp_path, default_session_file):
+    folder = tmp_path / "results"
+    earlier = _folder_with_earlier_results(folder)
+    args = [a.format(session=default_session_file, folder=folder) for a in EARLIER_RESULTS_COMMANDS[0]]
+    proc = run_rig(*args, cwd=tmp_path, timeout=120)
+    _assert_folder_refused(proc.returncode, proc.stderr, folder, earlier)
 
 
 def test_a_second_writer_is_refused_naming_the_first_and_the_first_file_stays_consistent(tmp_path):
