@@ -8,6 +8,7 @@ import struct
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -33,21 +34,52 @@ def test_view_replays_a_finished_file_and_writes_a_screenshot(rig_cli, default_s
         assert f.attrs["status"] == "completed"
 
 
-@pytest.mark.parametrize("args, needle", [
+GUI_BAD_INPUT = [
     (["view", "{tmp}/missing.h5"], "missing.h5: file not found"),
     (["view", "{tmp}/plain.h5"], "not a rig session file"),
     (["view", "{tmp}/plain.h5", "--after", "2"], "--after needs --screenshot"),
     (["run", "--screenshot", "{tmp}/x.png"], "--screenshot needs --gui"),
     (["run", "--gui", "--screenshot", "{tmp}/x.jpg"], "must end in .png"),
-])
-def test_bad_input_is_one_line_and_exit_2(rig_cli, tmp_path, args, needle):
-    with h5py.File(tmp_path / "plain.h5", "w") as f:
+]
+
+
+def _gui_bad_input_folder(tmp: Path) -> Path:
+    with h5py.File(tmp / "plain.h5", "w") as f:
         f["x"] = np.zeros(3)
+    return tmp
+
+
+def _assert_gui_refused(returncode: int, stderr: str, tmp: Path, needle: str) -> None:
+    assert returncode == 2
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], stderr
+    assert not (tmp / "x.png").exists()
+
+
+@pytest.fixture(scope="module")
+def gui_bad_input_results(tmp_path_factory):
+    """Every case of GUI_BAD_INPUT in one child process (tests/batch_cli.py), each in its own
+    folder; the plain `python -m rig` path is checked for one case of each command below."""
+    from tests.batch_cli import run_batch
+
+    work = tmp_path_factory.mktemp("gui-bad-input")
+    tmps = [_gui_bad_input_folder(Path(tmp_path_factory.mktemp(f"case{i}"))) for i in range(len(GUI_BAD_INPUT))]
+    argvs = [[a.format(tmp=t) for a in args] for t, (args, _) in zip(tmps, GUI_BAD_INPUT)]
+    return list(zip(run_batch(argvs, work), tmps))
+
+
+@pytest.mark.parametrize("i", range(len(GUI_BAD_INPUT)), ids=[n for _, n in GUI_BAD_INPUT])
+def test_bad_input_is_one_line_and_exit_2(gui_bad_input_results, i):
+    res, tmp = gui_bad_input_results[i]
+    _assert_gui_refused(res["rc"], res["stderr"], tmp, GUI_BAD_INPUT[i][1])
+
+
+@pytest.mark.parametrize("i", [0, 3], ids=[GUI_BAD_INPUT[0][1], GUI_BAD_INPUT[3][1]])  # one of view, one of run
+def test_bad_input_through_a_real_process(rig_cli, tmp_path, i):
+    args, needle = GUI_BAD_INPUT[i]
+    _gui_bad_input_folder(tmp_path)
     proc = rig_cli(*[a.format(tmp=tmp_path) for a in args], timeout=120)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], proc.stderr
-    assert not (tmp_path / "x.png").exists()
+    _assert_gui_refused(proc.returncode, proc.stderr, tmp_path, needle)
 
 
 def test_view_follows_a_file_being_recorded_without_blocking_the_recorder(qtbot, tmp_path):
