@@ -133,10 +133,19 @@ def test_missed_output_updates_under_load_abort_the_session(rig_cli, tmp_path, l
     assert summary["output_timing"]["seconds_with_missed_updates"] == len(per_second)
 
 
-def test_max_missed_update_share_is_a_validated_rig_key(rig_cli, tmp_path, libad4_path):
-    out = tmp_path / "s.h5"
-    for bad in ("1.5", "-0.1", "nan"):
-        rig = bmcm_rig(tmp_path, libad4_path, f"max_missed_update_share = {bad}\n")
-        proc = rig_cli("run", "--rig", rig, "--backend", "bmcm", "--skip-pretest", "--duration", "5", "--out", out)
-        assert proc.returncode == 2 and "max_missed_update_share" in proc.stderr, proc.stderr
-        assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()
+def test_max_missed_update_share_is_a_validated_rig_key(tmp_path, libad4_path):
+    """The three bad values through `rig run` in one child process (tests/batch_cli.py); a bad rig
+    key through a plain `python -m rig` process: tests/rig/test_bad_config.py::test_bad_rig_channel."""
+    from tests.batch_cli import run_batch
+
+    bad_values = ("1.5", "-0.1", "nan")
+    argvs, outs = [], []
+    for i, bad in enumerate(bad_values):
+        d = tmp_path / f"case{i}"
+        d.mkdir()
+        rig = bmcm_rig(d, libad4_path, f"max_missed_update_share = {bad}\n")
+        outs.append(d / "s.h5")
+        argvs.append(["run", "--rig", rig, "--backend", "bmcm", "--skip-pretest", "--duration", "5", "--out", outs[-1]])
+    for bad, res, out in zip(bad_values, run_batch(argvs, tmp_path), outs):
+        assert res["rc"] == 2 and "max_missed_update_share" in res["stderr"], (bad, res["stderr"])
+        assert len(res["stderr"].strip().splitlines()) == 1 and not out.exists(), (bad, res["stderr"])
