@@ -8,7 +8,9 @@ all files for each rod attachment (:mod:`analysis.identify`), and writes into ``
 - ``identify.json``: ``estimates`` (``value``, ``stderr``, ``ci95``, ``determined`` per parameter;
   ``value`` null where the data cannot tell), ``correlation``, ``fit_error_db``
   (``before``/``after``), ``fit``, ``full_scale`` (the consequence at full scale) and ``model_file``;
-- ``model.toml``: the updated model for ``--model FILE`` (:mod:`rig.model_file`);
+- ``model.toml``: the updated model for ``--model FILE`` (:mod:`rig.model_file`); a linear model:
+  with the bush identified its rod is the equivalent linear stiffness at the session's measured
+  rod deflection (``traction_rod_k_eq_n_per_m``), the small-amplitude value in a comment;
 - ``frf_<session>_<channel>.png``: measured FRFs with the model before and after.
 
 Exit status 2 with one line for bad input: a file that is too short, incoherent, saturated or
@@ -173,6 +175,9 @@ def run(args) -> int:
         progress.close()
     est = result["estimates"]
     for name, e in est.items():
+        if name == "traction_rod_k_eq_n_per_m" and e["determined"]:
+            print(f"{name:30s} {e['value']:.5g} +- {e['stderr']:.2g}  (derived: at the session's rod deflection)")
+            continue
         if name == "rod_attachment":
             text = e["value"] if e["determined"] else f"undetermined ({e.get('reason', '')})"
         elif e["determined"]:
@@ -186,6 +191,9 @@ def run(args) -> int:
         return "n/a (no coherent bins)" if v is None else f"{v:.2f} dB"
 
     print(f"fit error {fe['band_hz'][0]:g}-{fe['band_hz'][1]:g} Hz: before {db(fe['before'])}, after {db(fe['after'])}")
+    if est.get("traction_rod_k_n_per_m", {}).get("meaning", "").startswith("equivalent"):
+        print("note: traction_rod_k_n_per_m is the equivalent linear stiffness at the session's amplitude "
+              "(no rod deflections to fit the bush apart)")
     fs = result["full_scale"]
     print(f"full scale, {fs['speed_kmh']:g} km/h: a_w {fs['a_w_nominal_m_s2']:.4f} -> {fs['a_w_identified_m_s2']:.4f} m/s^2")
     print(f"identify: {out / 'identify.json'}")
@@ -207,7 +215,10 @@ def _identify(args, datasets, names, fixed, out: Path, progress) -> dict:
     res = identify(datasets, names, attachments, fixed, args.bootstrap, args.seed, progress)
     body = res["json"]
     progress("full-scale consequence", 0, 1)
-    identified = {n: e["value"] for n, e in body["estimates"].items() if e.get("determined") and n in P.NAMES}
+    est = body["estimates"]
+    identified = {n: e["value"] for n, e in est.items() if e.get("determined") and n in P.NAMES + P.ROD_NAMES}
+    if "traction_rod_k_eq_n_per_m" in est and "rod_bush_hardening" in fixed:
+        identified["rod_bush_hardening"] = fixed["rod_bush_hardening"]
     if body["estimates"]["rod_attachment"]["determined"]:
         identified["rod_attachment"] = body["estimates"]["rod_attachment"]["value"]
     body["full_scale"] = consequence(identified, res["nominal"], datasets[0].model_options.length_scale,
@@ -219,6 +230,13 @@ def _identify(args, datasets, names, fixed, out: Path, progress) -> dict:
     if not body["estimates"]["rod_attachment"]["determined"]:
         notes["rod_attachment"] = "not determined by the data (the alternatives fit equally well)"
     values = {k: v for k, v in res["values"].items() if k in P.ALL_NAMES or k == "rod_attachment"}
+    k_eq = est.get("traction_rod_k_eq_n_per_m", {})
+    if k_eq.get("determined"):  # the linear model file: the rod as it behaves at the session's amplitude
+        values["traction_rod_k_n_per_m"] = k_eq["value"]
+        notes["traction_rod_k_n_per_m"] = (f"equivalent linear stiffness at the identification session's rod deflection; "
+                                           f"small-amplitude {est['traction_rod_k_n_per_m']['value']:.5g} N/m with "
+                                           f"rod_bush_hardening {identified.get('rod_bush_hardening', 0.0):.4g} "
+                                           "(identify.json)")
     text = model_file_text(datasets[0].model_options, values, [str(Path(f).resolve()) for f in args.files], notes)
     body["model_file"] = "model.toml"
     body["files"] = [str(f) for f in args.files]

@@ -9,6 +9,14 @@ calibration or a model-output channel; too short (fewer than :data:`MIN_SEGMENTS
 segments); a saturated channel (more than :data:`MAX_CLIPPED_FRACTION` of its samples at
 the range); incoherent (no response channel reaches :data:`MIN_MEAN_COHERENCE` mean
 coherence with the front force in the band).
+
+Rod-deflection channels (locations ``rod_front_deflection``, ``rod_rear_deflection``: a
+displacement probe across each rod, unit m) on a session with the rods make the bush's
+hardening identifiable: each deflection (about its session mean: the probe's zero is not
+trusted, the rig applies no steady rod force) gives the deflection moments (the equivalent
+stiffness per unit hardening ``c = E[h(d) d] / E[d^2]``) and the input ``h(d) - c d``, the bush's
+distortion (:func:`analysis.identify.rod_law.hardening_force`; :mod:`analysis.identify.fit`). Both rods are needed; with one or none ``rod_note`` says why there are
+no rod inputs and the fitted rod stiffness is the equivalent linear one at the session's amplitude.
 """
 from __future__ import annotations
 
@@ -17,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.identify.fit import FrfData
+from analysis.identify.rod_law import DeflectionMoments, hardening_force
 from analysis.identify.spectra import segment_spectra
 from analysis.scale_model import ScaleModel, ScaleModelOptions
 from drivers.interfaces import is_loopback
@@ -28,6 +37,8 @@ MAX_CLIPPED_FRACTION = 1e-4
 MIN_MEAN_COHERENCE = 0.3
 #: above this mean coherence between the two forces only the front force is used as reference
 COHERENT_FORCES = 0.9
+#: the rod-deflection locations (a displacement probe across each rod), front then rear
+ROD_LOCATIONS = ("rod_front_deflection", "rod_rear_deflection")
 
 
 class IdentifyDataError(ValueError):
@@ -77,7 +88,21 @@ def _load(sf, band_hz, segment_s) -> FrfData:
     if sf.n_samples < need:
         raise IdentifyDataError(f"{p}: too short: {sf.n_samples / fs:.1f} s recorded, identification needs at "
                                 f"least {need / fs:.1f} s ({MIN_SEGMENTS} Welch segments of {segment_s:g} s)")
-    cols = resp + [drives[0], drives[1]]
+    probes = [sf.locations.index(loc) if loc in sf.locations else None for loc in ROD_LOCATIONS]
+    rod_inputs = bool(options.traction_rod) and None not in probes
+    if not options.traction_rod:
+        rod_note = "session without the rods"
+    elif rod_inputs:
+        for c in probes:
+            if sf.units[c] != "m":
+                raise IdentifyDataError(f"{p}: channel {sf.names[c]!r} on {sf.locations[c]} must be a "
+                                        f"displacement (m, mm, ...), not {sf.file_units[c] if sf.file_units else sf.units[c]!r}")
+        rod_note = ""
+    else:
+        have = [loc for loc, c in zip(ROD_LOCATIONS, probes) if c is not None]
+        rod_note = (f"only {have[0]} recorded (the bush needs both rods' deflections)" if have
+                    else "no rod-deflection channels (" + ", ".join(ROD_LOCATIONS) + ")")
+    cols = resp + [drives[0], drives[1]] + (probes if rod_inputs else [])
     try:
         raw = np.asarray(sf.h5["ai"][: sf.n_samples, :], dtype=float)[:, cols]
     except (OSError, RuntimeError, ValueError) as exc:  # a chunk failing its checksum, ...
@@ -92,18 +117,26 @@ def _load(sf, band_hz, segment_s) -> FrfData:
             raise IdentifyDataError(f"{p}: saturated: channel {sf.names[c]!r} is at its {ranges[c]:g} V range in "
                                     f"{100 * clipped:.2f} % of the samples")
     x = raw / sf.sensitivity[cols]
-    x[:, -2:] *= npv  # loopback volts -> newtons on the bogies
+    no = len(resp)
+    x[:, no:no + 2] *= npv  # loopback volts -> newtons on the bogies
+    moments = ()
+    if rod_inputs:
+        d = x[:, no + 2:] - x[:, no + 2:].mean(axis=0)
+        scale = options.length_scale
+        moments = tuple(DeflectionMoments.of(d[:, i], scale) for i in range(2))
+        c = np.array([m.hardening_per_scale_n_per_m for m in moments])
+        x[:, no + 2:] = hardening_force(d, scale) - c * d  # the bush's distortion h(d) - c d, N
     f, X = segment_spectra(x, fs, nperseg, band_hz)
     if f.size < 4:
         raise IdentifyDataError(f"--band {lo:g} {hi:g}: fewer than 4 frequency bins at {fs / nperseg:.3g} Hz resolution")
     data = FrfData(name=p.stem, f=f, X=X, outputs=[sf.locations[i] for i in resp],
-                   traction_rod=bool(options.traction_rod), nperseg=nperseg, references=(0, 1),
-                   model_options=options)
+                   traction_rod=bool(options.traction_rod), nperseg=nperseg, references=(0, 1, 2, 3)[:len(cols) - no],
+                   model_options=options, rod_inputs=rod_inputs, rod_moments=moments, rod_note=rod_note)
     _, coh, Sxx = data.measured()
     force_coh = np.abs(Sxx[:, 0, 1]) ** 2 / (Sxx[:, 0, 0].real * Sxx[:, 1, 1].real)
-    if np.nanmean(force_coh) > COHERENT_FORCES:
-        data.references = (0,)
-        coh = coh[:, :, :1]
+    if np.nanmean(force_coh) > COHERENT_FORCES:  # the rear force adds nothing: the front (and rods) only
+        data.references = (0, 2, 3) if rod_inputs else (0,)
+        coh = coh[:, :, [0, 2, 3] if rod_inputs else [0]]
     best = float(np.nanmax(np.nanmean(coh[:, :, 0], axis=0)))
     if not best >= MIN_MEAN_COHERENCE:
         raise IdentifyDataError(f"{p}: incoherent: the best response channel has mean coherence {best:.2f} with "

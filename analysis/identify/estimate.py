@@ -10,6 +10,18 @@ import numpy as np
 
 from analysis.identify import fit as F
 from analysis.identify import parameters as P
+from analysis.identify.rod_law import equivalent_linear_stiffness
+
+ROD = "traction_rod_k_n_per_m"
+BUSH = "rod_bush_hardening"
+#: what the rod value means, with and without the bush's inputs (the rod deflections)
+MEANING_SMALL_AMPLITUDE = ("small-amplitude stiffness k_t of one rod: the rod force is k_t d + s h(d) with h the "
+                           "hardening part of Table 1's law at model scale and s = rod_bush_hardening, fitted with "
+                           "the measured rod deflections; traction_rod_k_eq_n_per_m is its equivalent linear "
+                           "stiffness at the session's deflection")
+MEANING_EQUIVALENT = ("equivalent linear stiffness at the session's rod amplitude, not the small-amplitude one: "
+                      "{why}, so a nonlinear bush's hardening is folded into it (record rod_front_deflection and "
+                      "rod_rear_deflection to fit it apart)")
 
 #: a rod attachment is chosen only when the other one costs this much more (chi-square units x s^2)
 ATTACHMENT_MIN_DELTA_CHI2 = 9.0
@@ -29,6 +41,13 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
     """
     say = progress or (lambda *a: None)
     fixed = dict(fixed or {})
+    rod_data = [d for d in datasets if d.traction_rod]
+    has_inputs = bool(rod_data) and all(d.rod_inputs for d in rod_data)
+    with_bush = has_inputs and (BUSH in names or BUSH in fixed)
+    bush_note = None
+    if not has_inputs and BUSH in names:  # nothing in the data depends on it: not fitted, named undetermined
+        names = tuple(n for n in names if n != BUSH)
+        bush_note = "; ".join(sorted({d.rod_note for d in datasets if d.rod_note})) or "no rod inputs"
     fits = {}
     for k, att in enumerate(attachments):
         say(f"fit (rod attachment {att})", k, len(attachments))
@@ -60,7 +79,7 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
         if fr.at_bound[i]:
             reasons.append("stuck at a search bound")
         determined = not reasons
-        nominal_value = 0.0 if name in P.SHAKER_NAMES else float(fr.problem.nominal[name])  # the model before
+        nominal_value = 0.0 if name in P.SHAKER_NAMES or name in P.ROD_NAMES else float(fr.problem.nominal[name])
         entry = {"determined": determined, "nominal": nominal_value, "value": None,
                  "stderr": None, "ci95": None, "relative_stderr": rel, "stderr_bootstrap": None}
         if determined:
@@ -80,6 +99,16 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
         else:
             entry["reason"] = "; ".join(reasons)
         estimates[name] = entry
+    if bush_note is not None:
+        estimates[BUSH] = {"determined": False, "nominal": 0.0, "value": None, "stderr": None, "ci95": None,
+                           "relative_stderr": None, "stderr_bootstrap": None,
+                           "reason": f"not fitted: the data have no rod inputs ({bush_note})"}
+    if ROD in estimates:
+        why = ("; ".join(sorted({d.rod_note for d in rod_data if d.rod_note})) if not has_inputs
+               else "rod_bush_hardening is neither fitted nor fixed")
+        estimates[ROD]["meaning"] = MEANING_SMALL_AMPLITUDE if with_bush else MEANING_EQUIVALENT.format(why=why)
+        if with_bush:
+            estimates["traction_rod_k_eq_n_per_m"] = _k_eq_entry(names, estimates, values, cov, rod_data)
     estimates["rod_attachment"] = {"value": best if attachment_determined else None,
                                    "determined": attachment_determined, "stderr": None, "ci95": None,
                                    "cost": costs, "delta_chi2": delta,
@@ -106,9 +135,38 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
         "fit": {"cost_chi2": fr.cost, "n_residuals": fr.n_residuals, "reduced_chi2": s2,
                 "n_evaluations": sum(f.n_eval for f in fits.values()), "attachment_fitted": best,
                 "fitted": list(names), "fixed": fixed, "bootstrap_replicates": int(n_bootstrap),
-                "sessions": [{"name": d.name, "traction_rod": d.traction_rod, "outputs": d.outputs,
-                              "references": [("front", "rear")[j] for j in d.references], "n_segments": int(d.X.shape[0]),
+                "sessions": [{"name": d.name, "traction_rod": d.traction_rod, "rod_inputs": d.rod_inputs,
+                              "outputs": d.outputs,
+                              "references": [("front", "rear", "rod_front_h", "rod_rear_h")[j] for j in d.references], "n_segments": int(d.X.shape[0]),
                               "band_hz": [float(d.f[0]), float(d.f[-1])], "n_bins": int(d.f.size)}
                              for d in datasets]},
     }
     return {"json": result, "values": values, "fit": fr, "nominal": nominal}
+
+
+def _k_eq_entry(names, estimates, values, cov, rod_data) -> dict:
+    """The derived equivalent linear stiffness at the sessions' measured rod deflections (both rods
+    of every session with the rods pooled), with its Jacobian standard error."""
+    moments = [m for d in rod_data for m in d.rod_moments]
+    k_t, s = float(values[ROD]), float(values.get(BUSH, 0.0))
+    k_eq = equivalent_linear_stiffness(k_t, s, moments)
+    per_rod = {f"{d.name}:{side}": {"rms_deflection_m": m.rms_m,
+                                    "k_eq_n_per_m": equivalent_linear_stiffness(k_t, s, [m])}
+               for d in rod_data for side, m in zip(("front", "rear"), d.rod_moments)}
+    entry = {"value": None, "stderr": None, "ci95": None, "determined": False, "derived": True,
+             "meaning": "k_t + s E[h(d) d] / E[d^2] over the measured rod deflections (both rods): the linear rod "
+                        "that explains the sessions at their amplitude (what a fit without the rod deflections "
+                        "returns)", "per_rod": per_rod}
+    if not (estimates[ROD]["determined"] and estimates.get(BUSH, {}).get("determined", BUSH not in names)):
+        entry["reason"] = "the rod stiffness or the bush hardening is undetermined"
+        return entry
+    grad = np.zeros(len(names))  # d k_eq / d log p
+    grad[names.index(ROD)] = k_t
+    if BUSH in names:
+        grad[names.index(BUSH)] = k_eq - k_t
+    var = float(grad @ np.nan_to_num(cov) @ grad)
+    rel = np.sqrt(max(var, 0.0)) / k_eq
+    entry.update({"value": k_eq, "stderr": k_eq * rel, "determined": True, "relative_stderr": rel,
+                  "ci95": [k_eq * float(np.exp(-1.96 * rel)), k_eq * float(np.exp(1.96 * rel))],
+                  "ci95_method": "Jacobian, log-normal"})
+    return entry

@@ -7,6 +7,17 @@ predicts the same ratio from the measured force cross-spectra, ``T_j = (H S_xx)_
 (``H``: model FRF per newton), so the comparison
 holds for independent, partially or fully coherent forces (the FRA drive: rear = delayed front).
 
+With the rod deflections ``d`` measured (``rod_inputs``) the bush is modelled through its
+hardening ``h(d)`` (:mod:`analysis.identify.rod_law`): the rod force ``k_t d + s h(d)`` is
+written ``(k_t + s c) d + s r`` with ``c = E[h(d) d] / E[d^2]`` per rod, measured, and the
+distortion ``r = h(d) - c d`` (an identity, for any ``c``). The linear model with the rod
+stiffness ``k_t + s c`` per rod (``k_t``: the small-amplitude stiffness) is then exact for the
+inputs ``x = [F_f, F_r, r_f, r_r]`` with ``H_ext = [H_F, s H_bush]`` (``H_bush``: the response to
+a unit force pair shortening each rod), and ``r_f``, ``r_r`` are references too. With this ``c``
+(the statistical linearisation) the distortion is nearly uncorrelated with the forces and its
+spectra are smooth (no resonance inside the Welch kernel): the ``r``-referenced FRFs see
+``s H_bush`` alone, the force-referenced ones ``k_t + s c``; together they tell ``s`` from ``k_t``.
+
 The prediction is what Welch sees: ``E[S_yx] = kernel * (H S_xx)`` and ``E[S_xx] = kernel * S_xx``
 with the window's spectral kernel, the force spectra interpolated between the bins (the rear
 force's delay turns their cross-spectrum's phase inside the kernel), ``H`` including the D/A hold.
@@ -50,11 +61,14 @@ KERNEL_HALF_WIDTH_BINS = 1
 
 @dataclass
 class FrfData:
-    """One session in the band: ``f`` (n_f,) Hz; ``X`` (n_seg, n_f, n_out + 2) segment FFTs of the
-    responses (model-output units) then the front and rear forces (N); ``outputs``: the model
-    output name of each response; ``references``: force columns used as FRF references;
+    """One session in the band: ``f`` (n_f,) Hz; ``X`` (n_seg, n_f, n_out + n_in) segment FFTs of the
+    responses (model-output units) then the inputs: front and rear forces (N) and, with
+    ``rod_inputs``, the front and rear rods' distortion signals ``h(d) - c d`` (N); ``outputs``: the model
+    output name of each response; ``references``: input columns used as FRF references;
     ``model_options``: the options of the fitted model; ``recorded_options``: those the session
-    was recorded with (the "before" model); ``sample_rate_hz``: for the D/A hold (0: none)."""
+    was recorded with (the "before" model); ``sample_rate_hz``: for the D/A hold (0: none);
+    ``rod_moments``: the measured deflections' :class:`analysis.identify.rod_law.DeflectionMoments`
+    (front, rear) with ``rod_inputs``; ``rod_note``: why there are no rod inputs (empty: there are)."""
 
     name: str
     f: np.ndarray
@@ -66,13 +80,25 @@ class FrfData:
     model_options: ScaleModelOptions = field(default_factory=ScaleModelOptions)
     sample_rate_hz: float = 0.0
     recorded_options: ScaleModelOptions | None = None
+    rod_inputs: bool = False
+    rod_moments: tuple = ()
+    rod_note: str = ""
 
     @property
     def n_out(self) -> int:
         return len(self.outputs)
 
+    @property
+    def n_in(self) -> int:
+        return 4 if self.rod_inputs else 2
+
+    @property
+    def force_references(self) -> list[int]:
+        """Positions in ``references`` of the force references (the rest are the rods' ``h(d)``)."""
+        return [n for n, r in enumerate(self.references) if r < 2]
+
     def measured(self, segments: np.ndarray | None = None):
-        """``T`` (n_f, n_out, n_ref), coherence (same), ``Sxx`` (n_f, 2, 2) from the segments."""
+        """``T`` (n_f, n_out, n_ref), coherence (same), ``Sxx`` (n_f, n_in, n_in) from the segments."""
         S = cross_spectra(self.X, segments)
         no = self.n_out
         Sxx = S[:, no:, no:]
@@ -139,30 +165,36 @@ class Problem:
         """Model ``T`` (n_f, n_out, n_ref) of dataset ``k`` for parameter ``values`` (``options``:
         other model options than the dataset's)."""
         d = self.datasets[k]
-        model = P.build(values, d.traction_rod, options or d.model_options)
+        ni = d.n_in
+        s = float(values.get("rod_bush_hardening", 0.0)) if d.rod_inputs else 0.0
+        bush = tuple(s * m.hardening_per_scale_n_per_m for m in d.rod_moments) if d.rod_inputs else (0.0, 0.0)
+        model = P.build(values, d.traction_rod, options or d.model_options, rod_inputs=d.rod_inputs,
+                        bush_stiffness_n_per_m=bush)
         offsets, weights = self.kernel(d)
         df = d.f[1] - d.f[0] if d.f.size > 1 else 1.0
         fine = (d.f[:, None] + offsets[None, :] * df).ravel()
-        H = model.frf(np.abs(fine), d.outputs).reshape(d.f.size, offsets.size, d.n_out, 2)
+        H = model.frf(np.abs(fine), d.outputs).reshape(d.f.size, offsets.size, d.n_out, ni)
         if d.sample_rate_hz:  # the D/A holds each drive sample: the plant sees the loopback delayed by dt / 2
             hold = np.exp(-1j * np.pi * fine / d.sample_rate_hz) * np.sinc(fine / d.sample_rate_hz)
-            H = H * hold.reshape(d.f.size, offsets.size)[:, :, None, None]
-        Sxx = self.meas[k][2]
+            H[:, :, :, :2] *= hold.reshape(d.f.size, offsets.size)[:, :, None, None]
+        if d.rod_inputs:  # the bush's distortion force s r on each rod (the rod's own continuous force: no hold)
+            H[:, :, :, 2:] *= s
         refs = list(d.references)
         # E[S_yx] = kernel * (H S_xx): the force spectra vary inside the kernel (the rear force's
         # delay turns the cross-spectrum's phase by 2 pi tau per Hz), so both are convolved
-        Sf = self._fine_sxx(k, fine).reshape(d.f.size, offsets.size, 2, 2)[:, :, :, refs]
+        Sf = self._fine_sxx(k, fine).reshape(d.f.size, offsets.size, ni, ni)[:, :, :, refs]
         num = np.einsum("fkoi,fkij,k->foj", H, Sf, weights)
         auto = np.stack([Sf[:, :, r, n].real for n, r in enumerate(refs)], axis=-1)  # S_xjxj, (n_f, n_k, n_ref)
         den = np.einsum("fkj,k->fj", auto, weights)
         return num / den[:, None, :]
 
     def _fine_sxx(self, k: int, fine: np.ndarray) -> np.ndarray:
-        """Force cross-spectra between the bins, (n, 2, 2): the measured ones interpolated linearly."""
+        """Input cross-spectra between the bins, (n, n_in, n_in): the measured ones interpolated linearly."""
         d, Sxx = self.datasets[k], self.meas[k][2]
-        out = np.empty((fine.size, 2, 2), dtype=complex)
-        for i in range(2):
-            for j in range(2):
+        ni = Sxx.shape[1]
+        out = np.empty((fine.size, ni, ni), dtype=complex)
+        for i in range(ni):
+            for j in range(ni):
                 out[:, i, j] = np.interp(fine, d.f, Sxx[:, i, j].real) + 1j * np.interp(fine, d.f, Sxx[:, i, j].imag)
         return out
 
@@ -182,18 +214,20 @@ class Problem:
 
 def error_db(problem: Problem, values: dict, band_hz=ERROR_BAND_HZ, recorded: bool = False) -> dict:
     """Mean ``|20 log10 |T_model / T_meas||`` over the bins in ``band_hz`` with coherence >= 0.5:
-    overall and per dataset/output (keys ``name:output``). ``recorded``: with the model options
-    each session was recorded with (the model before updating)."""
+    overall and per dataset/output (keys ``name:output``), of the FRFs from the forces (the rods'
+    ``h(d)`` references are left out: the error is that of the prediction from the drives).
+    ``recorded``: with the model options each session was recorded with (the model before updating)."""
     per, allv = {}, []
     for k, d in enumerate(problem.datasets):
         T, coh, _, w = problem.meas[k]
         Tm = problem.model_T(k, values, d.recorded_options if recorded else None)
         sel = (d.f >= band_hz[0]) & (d.f <= band_hz[1])
+        fr = d.force_references
         for o, out in enumerate(d.outputs):
-            ok = sel[:, None] & (coh[:, o, :] >= MIN_ERROR_COHERENCE) & (w[:, o, :] > 0)
+            ok = sel[:, None] & (coh[:, o, fr] >= MIN_ERROR_COHERENCE) & (w[:, o, fr] > 0)
             if not ok.any():
                 continue
-            e = np.abs(20 * np.log10(np.abs(Tm[:, o, :][ok]) / np.abs(T[:, o, :][ok])))
+            e = np.abs(20 * np.log10(np.abs(Tm[:, o, fr][ok]) / np.abs(T[:, o, fr][ok])))
             per[f"{d.name}:{out}"] = float(np.mean(e))
             allv.append(e)
     mean = float(np.mean(np.concatenate(allv))) if allv else None

@@ -9,6 +9,13 @@ exception (the rig has Table 2's 1339 N/m, five times Table A-1 scaled), so its 
 to Table A-1's value and the plain similitude image is reported beside it.
 a_w: :mod:`analysis.equivalent_linearisation` with a linear rod of the mapped stiffness, at the
 carbody centre, for the nominal and the mapped parameter sets.
+
+With the bush identified (``rod_bush_hardening`` = ``s``), the identified rod is the
+small-amplitude stiffness and the full-scale rod is ``k_t D + s (F(D) - k1 D)``
+(:class:`analysis.identify.rod_law.BushRodLaw`: the mapped small-amplitude stiffness plus ``s``
+times Table 1's hardening at full scale, the same law the scale model's bush has at model
+scale), linearised at the full-scale rod deflection by the equivalent linearisation; without
+it the rod is linear (the identified value then is an equivalent stiffness at the rig's amplitude).
 """
 from __future__ import annotations
 
@@ -16,6 +23,7 @@ from dataclasses import replace
 
 from analysis.equivalent_linearisation import RodLaw, evaluate, open_loop
 from analysis.fullscale_model import FullScaleModel, FullScaleOptions
+from analysis.identify.rod_law import BushRodLaw
 from analysis.parameters import FULL_SCALE, VehicleParameters
 
 #: scale-model name -> (full-scale field, index into a tuple field or None)
@@ -66,20 +74,36 @@ def mapped_parameters(identified: dict, nominal: dict, length_scale: float,
 
 
 def a_w_centre(params: VehicleParameters, k_rod_n_per_m: float, speed_kmh: float,
-               options: FullScaleOptions = FullScaleOptions()) -> float:
-    """Full-scale a_w (m/s^2) at the carbody centre with a linear rod of ``k_rod_n_per_m``."""
+               options: FullScaleOptions = FullScaleOptions(), law=None) -> float:
+    """Full-scale a_w (m/s^2) at the carbody centre with a linear rod of ``k_rod_n_per_m`` (or ``law``)."""
+    return float(_evaluate(params, k_rod_n_per_m, speed_kmh, options, law).a_w["centre"])
+
+
+def _evaluate(params, k_rod_n_per_m, speed_kmh, options=FullScaleOptions(), law=None):
     model = FullScaleModel(options, params)
     ol = open_loop(model, stations=("centre",))
-    return float(evaluate(ol, model, speed_kmh, RodLaw("linear", stiffness=k_rod_n_per_m)).a_w["centre"])
+    return evaluate(ol, model, speed_kmh, law or RodLaw("linear", stiffness=k_rod_n_per_m))
 
 
 def consequence(identified: dict, nominal: dict, length_scale: float, speed_kmh: float = 300.0) -> dict:
-    """JSON-safe record: the mapped parameters and a_w at ``speed_kmh``, nominal and identified."""
+    """JSON-safe record: the mapped parameters and a_w at ``speed_kmh``, nominal and identified
+    (with ``rod_bush_hardening`` in ``identified``: the small-amplitude rod plus the scaled hardening)."""
     params, k_rod, table = mapped_parameters(identified, nominal, length_scale)
     a_nom = a_w_centre(FULL_SCALE, FULL_SCALE.k_t, speed_kmh)
-    a_id = a_w_centre(params, k_rod, speed_kmh)
-    return {"speed_kmh": speed_kmh, "station": "centre", "rod_law": "linear",
-            "a_w_nominal_m_s2": a_nom, "a_w_identified_m_s2": a_id, "a_w_change_percent": 100 * (a_id / a_nom - 1),
-            "parameters": table,
-            "method": "full = full_nominal x identified / nominal (similitude ratio); a_w by equivalent "
-                      "linearisation, FRA class 6, W_b"}
+    s = identified.get("rod_bush_hardening")
+    out = {"speed_kmh": speed_kmh, "station": "centre", "rod_law": "linear"}
+    if s is None:
+        a_id = a_w_centre(params, k_rod, speed_kmh)
+    else:
+        ev = _evaluate(params, k_rod, speed_kmh, law=BushRodLaw(k_rod, float(s)))
+        a_id = float(ev.a_w["centre"])
+        out["rod_law"] = "small-amplitude stiffness + bush hardening (Table 1's shape x rod_bush_hardening)"
+        out["rod_bush_hardening"] = float(s)
+        out["rods"] = {side: {"k_eq_n_per_m": k, "sigma_delta_m": sd}
+                       for side, k, sd in zip(("front", "rear"), ev.k_eq_n_per_m, ev.sigma_delta_m)}
+        table["traction_rod_k_n_per_m"]["meaning"] = "small-amplitude stiffness (the linear term of the rod law)"
+    out.update({"a_w_nominal_m_s2": a_nom, "a_w_identified_m_s2": a_id, "a_w_change_percent": 100 * (a_id / a_nom - 1),
+                "parameters": table,
+                "method": "full = full_nominal x identified / nominal (similitude ratio); a_w by equivalent "
+                          "linearisation, FRA class 6, W_b"})
+    return out

@@ -14,6 +14,11 @@ Names are those of the simulated rig's truth (all model scale, SI):
 | ``bending_1_damping``, ``bending_2_damping`` | their damping ratios | ``xi_bending`` |
 | ``carbody_mass_kg``, ``bogie_mass_kg`` | masses (pitch inertias scaled with them) | ``m_c``, ``m_b`` (``J_cy``, ``J_by``) |
 | ``rod_attachment`` | "above" / "below" the bogie axis (discrete) | sign of ``h_tb`` |
+| ``rod_bush_hardening`` | scale ``s`` of the rod bush's hardening (Table 1's shape) | none: inputs of the fit |
+
+The rod bush (:mod:`analysis.identify.rod_law`) is not part of the linear model: with the rod
+deflections measured, its hardening forces ``-s h(d)`` along each rod are extra inputs of the
+linear model (:func:`build` with ``rod_inputs``: force columns 3 and 4 along the rods' link vectors).
 
 A mass change keeps the mass distribution: the pitch inertia changes by the same ratio.
 Only the per-bogie sums are defined: both bogies get the same values.
@@ -35,9 +40,11 @@ NAMES = ("traction_rod_k_n_per_m", "primary_kz_n_per_m", "primary_cz_n_s_per_m",
 #: suspension stiffness (flexure to the shaker body, on the ground), acting on the bogie's vertical
 #: motion at its centre. The nominal model has neither (an ideal force); fitted as nuisance terms.
 SHAKER_NAMES = ("shaker_moving_mass_kg", "shaker_suspension_k_n_per_m")
-ALL_NAMES = NAMES + SHAKER_NAMES
-#: start values of the shaker terms (the nominal model itself has 0)
-SHAKER_START = {"shaker_moving_mass_kg": 0.01, "shaker_suspension_k_n_per_m": 20.0}
+#: the rod bush's hardening scale (needs the rod-deflection channels; the nominal model has none)
+ROD_NAMES = ("rod_bush_hardening",)
+ALL_NAMES = NAMES + SHAKER_NAMES + ROD_NAMES
+#: start values of the shaker and bush terms (the nominal model itself has 0)
+SHAKER_START = {"shaker_moving_mass_kg": 0.01, "shaker_suspension_k_n_per_m": 20.0, "rod_bush_hardening": 0.1}
 ATTACHMENTS = ("above", "below")
 
 #: short names accepted by ``--params`` (a group expands to several parameters)
@@ -52,9 +59,10 @@ ALIASES = {
     "masses": ("carbody_mass_kg", "bogie_mass_kg"),
     "shaker": SHAKER_NAMES, "shaker_mass": ("shaker_moving_mass_kg",),
     "shaker_k": ("shaker_suspension_k_n_per_m",),
+    "rod_bush": ROD_NAMES, "bush": ROD_NAMES,
 }
 DEFAULT_PARAMS = ("k_t", "primary_kz", "primary_cz", "primary_kx", "secondary_kz", "secondary_cz", "bending", "damping",
-                  "shaker")
+                  "shaker", "rod_bush")
 #: bending modes of the fitted model unless told otherwise (the rig's carbody shows about 15; three
 #: leave a residual flexibility of ~1 dB at the carbody centre in 2-25 Hz)
 DEFAULT_BENDING_MODES = 15
@@ -67,6 +75,7 @@ BOUND_FACTORS = {
     "bending_2_hz": (0.7, 1.4), "bending_1_damping": (0.05, 20.0), "bending_2_damping": (0.05, 20.0),
     "carbody_mass_kg": (0.5, 2.0), "bogie_mass_kg": (0.5, 2.0),
     "shaker_moving_mass_kg": (0.01, 50.0), "shaker_suspension_k_n_per_m": (0.005, 250.0),
+    "rod_bush_hardening": (0.01, 50.0),
 }
 
 
@@ -148,13 +157,29 @@ def apply(values: dict, options: ScaleModelOptions = ScaleModelOptions(),
 
 class RigScaleModel(ScaleModel):
     """The scale model with each shaker's moving mass on the bogie's vertical DOF and its
-    suspension as a spring from the bogie centre to the ground (0, 0: the plain model)."""
+    suspension as a spring from the bogie centre to the ground (0, 0: the plain model);
+    ``rod_inputs``: two more force inputs, a unit force pair along each rod that shortens it
+    (generalised force ``-a`` of the rod's link vector ``a``; columns 3, 4: front, rear);
+    ``bush_stiffness_n_per_m``: (front, rear) linear springs added along the rods (the bush's
+    linear part at the session's deflection, :mod:`analysis.identify.fit`)."""
 
     def __init__(self, options: ScaleModelOptions, full_scale: VehicleParameters,
-                 shaker_moving_mass_kg: float = 0.0, shaker_suspension_k_n_per_m: float = 0.0):
+                 shaker_moving_mass_kg: float = 0.0, shaker_suspension_k_n_per_m: float = 0.0,
+                 rod_inputs: bool = False, bush_stiffness_n_per_m: tuple[float, float] = (0.0, 0.0)):
         self.shaker_moving_mass_kg = float(shaker_moving_mass_kg)
         self.shaker_suspension_k_n_per_m = float(shaker_suspension_k_n_per_m)
+        self.rod_inputs = bool(rod_inputs and options.traction_rod)
+        self.bush_stiffness_n_per_m = tuple(float(k) for k in bush_stiffness_n_per_m)
         super().__init__(options, full_scale)
+
+    def _build(self, mb, modes) -> None:
+        super()._build(mb, modes)
+        if self.rod_inputs:
+            for side, k_bush in zip(("f", "r"), self.bush_stiffness_n_per_m):
+                rod = next(e for e in mb.elements if e.name == f"traction rod {side}")
+                if k_bush:
+                    mb.spring(f"rod bush {side}", dict(zip(mb.dofs, rod.a)), k_bush)
+                mb.force(f"rod bush {side}", {dof: -float(v) for dof, v in zip(mb.dofs, rod.a) if v})
 
     def _add_shaker(self, mb, side: str, bogie_z: str) -> None:
         if self.shaker_moving_mass_kg:
@@ -171,13 +196,15 @@ class RigScaleModel(ScaleModel):
 
 
 def build(values: dict, traction_rod: bool, options: ScaleModelOptions = ScaleModelOptions(),
-          full: VehicleParameters = FULL_SCALE) -> ScaleModel:
+          full: VehicleParameters = FULL_SCALE, rod_inputs: bool = False,
+          bush_stiffness_n_per_m: tuple[float, float] = (0.0, 0.0)) -> ScaleModel:
     """The scale model with ``values`` applied (vehicle names and, optionally, the shaker terms),
-    with or without the traction rods."""
-    vehicle = {k: v for k, v in values.items() if k not in SHAKER_NAMES}
+    with or without the traction rods; ``rod_inputs``: with the rods' force-pair inputs and the
+    springs ``bush_stiffness_n_per_m`` along them (with the rods only; :class:`RigScaleModel`)."""
+    vehicle = {k: v for k, v in values.items() if k not in SHAKER_NAMES and k not in ROD_NAMES}
     o, f = apply(vehicle, options, full)
     o = replace(o, traction_rod=traction_rod)
     shaker = {k: float(values.get(k, 0.0)) for k in SHAKER_NAMES}
-    if not any(shaker.values()):
+    if not any(shaker.values()) and not (rod_inputs and traction_rod):
         return ScaleModel(o, f)
-    return RigScaleModel(o, f, **shaker)
+    return RigScaleModel(o, f, **shaker, rod_inputs=rod_inputs, bush_stiffness_n_per_m=bush_stiffness_n_per_m)
