@@ -87,9 +87,12 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
             entry["value"] = v
             entry["stderr"] = v * rel
             if boot is not None and boot.shape[0] >= MIN_BOOTSTRAP_FOR_CI:
-                pb = fr.problem.p0[i] * np.exp(boot[:, i])
-                entry["ci95"] = [float(np.percentile(pb, 2.5)), float(np.percentile(pb, 97.5))]
-                entry["ci95_method"] = "bootstrap percentile"
+                # the replicates' spread about their median, placed about the estimate: resampled
+                # segments (duplicates average less) shift the replicates' centre; the shift is reported
+                dev = boot[:, i] - np.median(boot[:, i])
+                entry["ci95"] = [v * float(np.exp(np.percentile(dev, 2.5))), v * float(np.exp(np.percentile(dev, 97.5)))]
+                entry["ci95_method"] = "bootstrap percentile about the estimate"
+                entry["bootstrap_shift_relative"] = float(np.expm1(np.median(boot[:, i]) - fr.theta[i]))
             else:
                 entry["ci95"] = [v * float(np.exp(-1.96 * rel)), v * float(np.exp(1.96 * rel))]
                 entry["ci95_method"] = "Jacobian, log-normal"

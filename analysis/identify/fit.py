@@ -33,8 +33,8 @@ alternatives and the lower cost wins.
 Uncertainty: ``cov = s^2 (J^T J)^-1`` at the optimum (``s^2`` = reduced chi-square), on the
 columns the data move (a column of the Jacobian below :data:`MIN_COLUMN_NORM` times the
 largest is not seen at all); a bootstrap over Welch segments (segments resampled with
-replacement per session, spectra re-estimated, Gauss-Newton steps from the optimum with
-the optimum's Jacobian). A parameter is *determined* when its column is seen, its relative
+replacement per session, spectra re-estimated with the full data's residual weights,
+Gauss-Newton steps from the optimum with the optimum's Jacobian). A parameter is *determined* when its column is seen, its relative
 standard error (Jacobian and bootstrap) is below :data:`MAX_RELATIVE_STDERR` and it is not
 stuck at a bound.
 """
@@ -132,16 +132,21 @@ class Problem:
         self._visible = [self._visible_outputs(d) for d in datasets]
         self.set_segments(segments)
 
-    def set_segments(self, segments: list | None) -> None:
-        """Measured spectra from the given segment indices per dataset (None: all)."""
+    def set_segments(self, segments: list | None, keep_weights: bool = False) -> None:
+        """Measured spectra from the given segment indices per dataset (None: all); ``keep_weights``:
+        the residual weights stay those of the current spectra (the bootstrap of the weighted fit)."""
+        old = getattr(self, "meas", None)
         self.meas = []
         for k, d in enumerate(self.datasets):
             seg = None if segments is None else segments[k]
             T, coh, Sxx = d.measured(seg)
-            n_seg = d.X.shape[0] if seg is None else len(seg)
-            g2 = np.clip(coh, 0.0, MAX_COHERENCE)
-            w = np.sqrt(2 * n_seg * g2 / (1 - g2))
-            w[:, ~self._visible[k], :] = 0.0
+            if keep_weights and old is not None:
+                w = old[k][3]
+            else:
+                n_seg = d.X.shape[0] if seg is None else len(seg)
+                g2 = np.clip(coh, 0.0, MAX_COHERENCE)
+                w = np.sqrt(2 * n_seg * g2 / (1 - g2))
+                w[:, ~self._visible[k], :] = 0.0
             T = np.where(w > 0, T, 1.0)
             self.meas.append((T, coh, Sxx, w))
 
@@ -287,9 +292,11 @@ def bootstrap(fr: FitResult, n_replicates: int, seed: int = 0, steps: int = 2, p
     Jp = np.linalg.pinv(J[:, seen]) if seen.any() else None
     lo, hi = prob.bounds
     out = np.tile(fr.theta, (n_replicates, 1))
+    full = prob.meas
     for b in range(n_replicates):
         segs = [rng.integers(0, d.X.shape[0], d.X.shape[0]) for d in prob.datasets]
-        prob.set_segments(segs)
+        prob.meas = full
+        prob.set_segments(segs, keep_weights=True)
         theta = fr.theta.copy()
         for _ in range(steps if Jp is not None else 0):
             theta[seen] -= Jp @ prob.residuals(theta)

@@ -2,7 +2,8 @@
 one rig unit (hidden true parameters, moved further from the nominal model by the twin's
 ``[backend.sim] perturb`` factors), identified by the real command and scored against
 ``rig sim truth --rig RIG``; the updated model used by `rig analyze --model`; bad data refused
-with exit 2. One shared pair of recorded sessions (120 s with the rod, 40 s without) for the module."""
+with exit 2. One shared pair of recorded sessions (120 s with the rod and the two rod-deflection
+probes of examples/sim-rig-identify.toml, 40 s without the rod) for the module."""
 from __future__ import annotations
 
 import json
@@ -22,10 +23,9 @@ from sim_backend.independent_twin import RigHardware
 from tests.conftest import ROOT
 
 #: the rig unit, and factors on its drawn truth that put the rod and the primary stiffness outside
-#: the tolerances of the nominal model (the unit's own draw already does for the rest). Unit 7 has
-#: its rod below the bogie axis; on units with the rod above, the twin's nonlinear bush puts the
-#: equivalent stiffness 10-17 % above the small-amplitude truth (bench/identify_campaign.py,
-#: docs/identification.md)
+#: the tolerances of the nominal model (the unit's own draw already does for the rest). The twin's
+#: rod has a nonlinear bush (rod_bush_hardening 0.135 on unit 7): with the rod-deflection probes the
+#: fit separates it from the small-amplitude stiffness that `rig sim truth` gives
 UNIT = 7
 PERTURB = {"traction_rod_k_n_per_m": 1.3, "primary_kz_n_per_m": 0.9}
 #: the shakers' suspension (their flexure, the data-sheet value of the twin's hardware)
@@ -42,7 +42,8 @@ def _rig(tmp: Path, *args, timeout=300) -> subprocess.CompletedProcess:
 
 
 def _rig_toml(folder: Path, rod: bool) -> Path:
-    text = (ROOT / "examples" / "sim-rig.toml").read_text()
+    """The rig with the rod: examples/sim-rig-identify.toml (the probes); without: sim-rig.toml."""
+    text = (ROOT / "examples" / ("sim-rig-identify.toml" if rod else "sim-rig.toml")).read_text()
     assert f"\nunit = {UNIT} " in text  # the default simulated rig is that unit
     if not rod:
         text = text.replace("traction_rod = true", "traction_rod = false")
@@ -100,6 +101,15 @@ def test_identify_recovers_the_true_parameters(identified, sessions):
     # the attachment is a symmetry of this rig (shaker at the bogie centre): not determined
     att = est["rod_attachment"]
     assert att["determined"] is False and att["value"] is None and set(att["cost"]) == {"above", "below"}
+    # the rod value is the small-amplitude stiffness, the bush's scale is the twin's, and the
+    # equivalent stiffness at the session's deflection is above the small-amplitude one by the bush
+    rod, bush, k_eq = (est[n] for n in ("traction_rod_k_n_per_m", "rod_bush_hardening", "traction_rod_k_eq_n_per_m"))
+    assert rod["meaning"].startswith("small-amplitude")
+    assert bush["determined"] and abs(bush["value"] / truth["rod_bush_hardening"] - 1) < 0.15, bush
+    assert k_eq["determined"] and k_eq["derived"] and 1.01 < k_eq["value"] / rod["value"] < 1.3
+    assert set(k_eq["per_rod"]) == {"rod:front", "rod:rear"}
+    for entry in k_eq["per_rod"].values():
+        assert 0.01e-3 < entry["rms_deflection_m"] < 0.2e-3
     corr = identified["json"]["correlation"]
     m = np.array(corr["matrix"], dtype=float)
     assert np.allclose(np.diag(m), 1.0) and np.allclose(m, m.T, equal_nan=True)
@@ -111,16 +121,21 @@ def test_identify_outputs_and_fit_error(identified):
     assert fe["before"] > 1.0 and fe["after"] <= 1.0, fe
     for name in body["figures"]:
         assert (out / name).stat().st_size > 10_000
-    assert len(body["figures"]) == 3  # one per accelerometer of the rig
+    assert len(body["figures"]) == 5  # one per accelerometer and rod-deflection probe of the rig
     model = tomllib.loads((out / "model.toml").read_text())
     assert model["format"] == "rig-model"
-    assert model["parameters"]["traction_rod_k_n_per_m"] == body["estimates"]["traction_rod_k_n_per_m"]["value"]
+    # a linear model: the rod as it behaves at the session's deflection
+    assert model["parameters"]["traction_rod_k_n_per_m"] == body["estimates"]["traction_rod_k_eq_n_per_m"]["value"]
     assert model["rig"]["shaker_suspension_k_n_per_m"] == FLEXURE_N_PER_M
     fs = body["full_scale"]
     # the identified rod maps back by similitude: 24.5^3 times the scale value
     assert fs["parameters"]["traction_rod_k_n_per_m"]["full_scale"] == pytest.approx(
         body["estimates"]["traction_rod_k_n_per_m"]["value"] * 24.5**3, rel=2e-3)
     assert 0.2 < fs["a_w_nominal_m_s2"] < 2 and 0.2 < fs["a_w_identified_m_s2"] < 2
+    # full scale: the small-amplitude rod plus the identified bush, linearised at the full-scale deflection
+    assert fs["rod_bush_hardening"] == body["estimates"]["rod_bush_hardening"]["value"]
+    for side in ("front", "rear"):
+        assert fs["rods"][side]["k_eq_n_per_m"] > fs["parameters"]["traction_rod_k_n_per_m"]["full_scale"]
     assert "identify: fit" in identified["proc"].stderr  # a line per stage when not on a terminal
 
 
@@ -134,7 +149,9 @@ def test_updated_model_used_by_analyze(identified, sessions):
     for label in ("before", "after"):
         runs[label] = json.loads((tmp / f"an-{label}" / "summary.json").read_text())
     before, after = (runs[k]["model_comparison"] for k in ("before", "after"))
-    worse_before = [ch for ch in before if before[ch]["mean_abs_db_error"] > 1.0]
+    # the accelerometers: the rod-deflection probes see the bush's distortion too (power no linear
+    # model file predicts; rod_front_deflection 1.1 dB after), judged in rig identify's fit instead
+    worse_before = [ch for ch in before if before[ch]["mean_abs_db_error"] > 1.0 and "deflection" not in ch]
     assert worse_before, before
     for ch in worse_before:
         assert after[ch]["mean_abs_db_error"] <= 1.0, (ch, before[ch], after[ch])
@@ -213,8 +230,8 @@ def test_live_view_predicts_with_the_model_file(identified, sessions):
     with open_session(sessions["norod"]) as sf:
         meta = with_model_file(SessionMeta.from_file(sf), str(identified["out"] / "model.toml"))
     assert meta.model.options.traction_rod is False
-    k_t = identified["json"]["estimates"]["traction_rod_k_n_per_m"]["value"]
-    assert meta.model.k_t_n_per_m == pytest.approx(k_t)
+    k_eq = identified["json"]["estimates"]["traction_rod_k_eq_n_per_m"]["value"]
+    assert meta.model.k_t_n_per_m == pytest.approx(k_eq)
     assert meta.model.mode_frequencies_hz[0] == pytest.approx(identified["json"]["estimates"]["bending_1_hz"]["value"])
 
 
@@ -233,3 +250,26 @@ def test_joint_fit_of_sessions_with_and_without_the_rod(sessions):
     assert abs(est["bending_1_hz"]["value"] / truth["bending_1_hz"] - 1) < 0.01
     assert set(est["rod_attachment"]["cost"]) == {"above", "below"}
     assert any(name.startswith("frf_norod") for name in body["figures"])
+
+
+def test_without_the_probes_the_rod_is_the_equivalent_stiffness(sessions):
+    """The same session with its rod-deflection channels moved off the rods (locations renamed): the
+    rod value is named the equivalent linear stiffness, the bush is not fitted, no k_eq is derived."""
+    tmp = sessions["tmp"]
+
+    def unprobe(f):
+        f["ai"].attrs["locations"] = [("unused_" + str(x) if "deflection" in str(x) else x)
+                                      for x in f["ai"].attrs["locations"]]
+
+    path = _copy_with(sessions["rod"], tmp / "rod-noprobes.h5", unprobe)
+    out = tmp / "id-noprobes"
+    assert main(["identify", str(path), "--fix", SHAKER_SUSPENSION, "--bootstrap", "0", "--attachment", "above",
+                 "--out", str(out)]) == 0
+    est = json.loads((out / "identify.json").read_text())["estimates"]
+    rod = est["traction_rod_k_n_per_m"]
+    assert rod["determined"] and rod["meaning"].startswith("equivalent linear stiffness")
+    assert "no rod-deflection channels" in rod["meaning"]
+    assert est["rod_bush_hardening"]["determined"] is False and est["rod_bush_hardening"]["value"] is None
+    assert "traction_rod_k_eq_n_per_m" not in est
+    # the equivalent stiffness is above the small-amplitude truth by about the bush's share
+    assert 1.0 < rod["value"] / sessions["truth"]["traction_rod_k_n_per_m"] < 1.15
