@@ -45,6 +45,11 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
     has_inputs = bool(rod_data) and all(d.rod_inputs for d in rod_data)
     with_bush = has_inputs and (BUSH in names or BUSH in fixed)
     bush_note = None
+    if not with_bush:  # the linear fit: no session brings the bush's inputs (a mix would model some without it)
+        note = ("rod_bush_hardening neither fitted nor fixed" if has_inputs
+                else "the rod deflections are missing in some sessions with the rods")
+        datasets = [F.without_rod_inputs(d, note) for d in datasets]
+        rod_data = [d for d in datasets if d.traction_rod]
     if not has_inputs and BUSH in names:  # nothing in the data depends on it: not fitted, named undetermined
         names = tuple(n for n in names if n != BUSH)
         bush_note = "; ".join(sorted({d.rod_note for d in datasets if d.rod_note})) or "no rod inputs"
@@ -107,8 +112,7 @@ def identify(datasets: list[F.FrfData], names: tuple[str, ...], attachments=P.AT
                            "relative_stderr": None, "stderr_bootstrap": None,
                            "reason": f"not fitted: the data have no rod inputs ({bush_note})"}
     if ROD in estimates:
-        why = ("; ".join(sorted({d.rod_note for d in rod_data if d.rod_note})) if not has_inputs
-               else "rod_bush_hardening is neither fitted nor fixed")
+        why = "; ".join(sorted({d.rod_note for d in rod_data if d.rod_note})) or "no rod inputs"
         estimates[ROD]["meaning"] = MEANING_SMALL_AMPLITUDE if with_bush else MEANING_EQUIVALENT.format(why=why)
         if with_bush:
             estimates["traction_rod_k_eq_n_per_m"] = _k_eq_entry(names, estimates, values, cov, rod_data)

@@ -40,7 +40,7 @@ stuck at a bound.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -110,6 +110,14 @@ class FrfData:
             T = Syx[:, :, refs] / sjj[:, None, :]
             coh = np.abs(Syx[:, :, refs]) ** 2 / (syy[:, :, None] * sjj[:, None, :])
         return T, np.nan_to_num(coh), Sxx
+
+
+def without_rod_inputs(d: FrfData, note: str) -> FrfData:
+    """``d`` as the linear fit sees it: the rods' distortion inputs and references dropped (``note``: why)."""
+    if not d.rod_inputs:
+        return d
+    return replace(d, X=d.X[:, :, :d.n_out + 2], references=tuple(r for r in d.references if r < 2),
+                   rod_inputs=False, rod_moments=(), rod_note=note)
 
 
 class Problem:

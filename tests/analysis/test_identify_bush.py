@@ -159,3 +159,15 @@ def test_fit_recovers_the_small_amplitude_stiffness_and_the_hardening(nonlinear_
     assert est["traction_rod_k_n_per_m"]["meaning"].startswith("equivalent linear stiffness")
     assert est["rod_bush_hardening"]["determined"] is False and est["rod_bush_hardening"]["value"] is None
     assert "traction_rod_k_eq_n_per_m" not in est
+
+
+def test_probes_without_the_bush_parameter_give_the_linear_fit(nonlinear_session):
+    """Rod deflections recorded but ``rod_bush_hardening`` neither fitted nor fixed: the linear fit
+    (the distortion inputs dropped, not modelled with s = 0), the rod named the equivalent stiffness."""
+    ses = nonlinear_session
+    est = identify([_data(ses, True)], ("traction_rod_k_n_per_m",), ("above",), n_bootstrap=0)["json"]["estimates"]
+    linear = identify([_data(ses, False)], ("traction_rod_k_n_per_m",), ("above",), n_bootstrap=0)["json"]["estimates"]
+    rod = est["traction_rod_k_n_per_m"]
+    assert rod["meaning"].startswith("equivalent") and "neither fitted nor fixed" in rod["meaning"]
+    assert rod["value"] == pytest.approx(linear["traction_rod_k_n_per_m"]["value"], rel=1e-9)
+    assert "traction_rod_k_eq_n_per_m" not in est
