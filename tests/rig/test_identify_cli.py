@@ -273,3 +273,21 @@ def test_without_the_probes_the_rod_is_the_equivalent_stiffness(sessions):
     assert "traction_rod_k_eq_n_per_m" not in est
     # the equivalent stiffness is above the small-amplitude truth by about the bush's share
     assert 1.0 < rod["value"] / sessions["truth"]["traction_rod_k_n_per_m"] < 1.15
+
+
+def test_a_rod_probe_that_is_not_a_displacement_is_refused(sessions, capsys):
+    tmp = sessions["tmp"]
+
+    def volts(f):
+        locs = [str(x) for x in f["ai"].attrs["locations"]]
+        units = [str(x) for x in f["ai"].attrs["units"]]
+        units[locs.index("rod_rear_deflection")] = "V"
+        f["ai"].attrs["units"] = units
+
+    path = _copy_with(sessions["rod"], tmp / "rod-probe-volts.h5", volts)
+    capsys.readouterr()
+    status = main(["identify", str(path), "--bootstrap", "0", "--out", str(tmp / "out-probe-volts")])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, lines
+    assert path.name in lines[0] and "rod_rear_deflection" in lines[0] and "displacement" in lines[0]
+    assert not (tmp / "out-probe-volts").exists()
