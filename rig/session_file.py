@@ -56,8 +56,11 @@ def walk(obj):
         pass  # refused by the checks in the parent; never read here (a FIFO would block)
     elif obj.shape and obj.shape[0]:
         if obj.chunks:  # every chunk's index entry: a SWMR reader retries bad metadata checksums
-            for i in range(min(attempt(obj.id.get_num_chunks) or 0, 2000000)):
-                attempt(lambda: obj.id.get_chunk_info(i))
+            # one walk of the index (chunk_iter); entry by entry only if that fails or is missing:
+            # get_chunk_info(i) costs ~1 ms per entry, minutes for the 10^5 chunks of a 2 GB file
+            if attempt(lambda: obj.id.chunk_iter(lambda info: None) or True) is None:
+                for i in range(min(attempt(obj.id.get_num_chunks) or 0, 2000000)):
+                    attempt(lambda: obj.id.get_chunk_info(i))
         attempt(lambda: obj[:1])
         attempt(lambda: obj[-1:])
 walk(f)
