@@ -6,8 +6,17 @@ the same parameters (segment starts ``0, step, 2 step, ...`` with ``step = npers
 noverlap``, no boundary extension, no padding, trailing samples that do not fill a segment
 dropped), with the same periodic window (``scipy.signal.get_window``), the same per-segment
 detrend and the same one-sided density scaling. So the result equals scipy's to rounding
-(relative differences ~1e-15), whatever the chunk sizes. Memory: the carry-over of at most
-``nperseg`` samples, one chunk's segments, and the (n_f, m, m) sum.
+(relative differences ~1e-13), whatever the chunk sizes. Memory: the carry-over of at most
+``nperseg`` samples, one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
+
+How (the work per chunk, no per-segment or per-pair Python loop): the samples are kept
+channel-major, ``(m, n)`` float64, so each segment is a contiguous row of a strided view;
+a batch of ``b`` segments is detrended and windowed into one ``(m, b, nperseg)`` array and
+transformed by one ``numpy.fft.rfft`` call; its real and imaginary parts are copied into
+``Z`` ``(n_f, 2m, b)`` (``[Re X; Im X]`` per frequency) and the whole cross-spectral sum
+is one batched real product ``G += Z Z^T`` (``(n_f, 2m, 2m)``, symmetric). At the end
+``Re S = G_rr + G_ii`` and ``Im S = G_ir - G_ri`` (with ``X = R + iI``: ``X_i conj(X_j) =
+R_i R_j + I_i I_j + i (I_i R_j - R_i I_j)``).
 
 Convention (as :mod:`analysis.spectra`): ``S[:, i, j] = E[X_i conj(X_j)]``, i.e.
 ``scipy.signal.csd(x_j, x_i)``; the diagonal is ``scipy.signal.welch(x_i)``.
@@ -20,15 +29,25 @@ import scipy.signal
 from analysis.spectra import WelchParams
 
 
+def _rfft(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``numpy.fft.rfft`` along the last axis into ``out`` (numpy >= 2 writes in place)."""
+    try:
+        return np.fft.rfft(x, axis=-1, out=out)
+    except TypeError:  # numpy 1.x: no ``out``
+        return np.fft.rfft(x, axis=-1)
+
+
 class CsdAccumulator:
     """Accumulates the one-sided Welch CSD matrix of ``n_channels`` channels.
 
     ``params`` must be resolved (``WelchParams.resolved(n_samples)``: concrete ``noverlap``).
-    Feed chunks of shape (n, n_channels) with :meth:`feed`; :meth:`result` returns
-    ``f`` (n_f,) Hz and ``S`` (n_f, m, m) complex, unit^2/Hz.
+    Feed chunks of shape (n, n_channels) with :meth:`feed`, or channel-major (n_channels, n)
+    with :meth:`feed_channels` (no transpose); :meth:`result` returns ``f`` (n_f,) Hz and
+    ``S`` (n_f, m, m) complex, unit^2/Hz. ``max_segments_per_batch``: segments transformed
+    per FFT call (memory ~ 3 x 8 x m x batch x nperseg bytes).
     """
 
-    def __init__(self, n_channels: int, fs_hz: float, params: WelchParams, max_segments_per_batch: int = 64):
+    def __init__(self, n_channels: int, fs_hz: float, params: WelchParams, max_segments_per_batch: int = 16):
         if params.noverlap is None:
             raise ValueError("CsdAccumulator needs resolved WelchParams (noverlap set)")
         self.m = int(n_channels)
@@ -39,11 +58,16 @@ class CsdAccumulator:
             raise ValueError(f"noverlap {self.noverlap} must be in [0, nperseg={self.nperseg})")
         self.step = self.nperseg - self.noverlap
         self.detrend = params.detrend
+        if self.detrend not in ("constant", "linear", False, None, "none"):
+            raise ValueError(f"unsupported detrend {self.detrend!r}")
         self.window = scipy.signal.get_window(params.window, self.nperseg)
         self.batch = max(1, int(max_segments_per_batch))
         self.n_f = self.nperseg // 2 + 1
-        self._sum = np.zeros((self.n_f, self.m, self.m), dtype=complex)
-        self._carry = np.zeros((0, self.m))
+        self._gram = np.zeros((self.n_f, 2 * self.m, 2 * self.m))  # sum of Z Z^T, Z = [Re X; Im X]
+        self._buf = np.empty((self.m, 0))  # channel-major samples; [:, :_fill] not yet consumed
+        self._fill = 0
+        self._bufs = None
+        self._gram_batch = np.empty_like(self._gram)
         self.n_segments = 0
         self.n_samples = 0
 
@@ -54,36 +78,78 @@ class CsdAccumulator:
             x = x[:, None]
         if x.ndim != 2 or x.shape[1] != self.m:
             raise ValueError(f"chunk must have shape (n, {self.m}), got {x.shape}")
-        self.n_samples += x.shape[0]
-        buf = np.concatenate([self._carry, x]) if self._carry.size else x
-        if buf.shape[0] < self.nperseg:
-            self._carry = buf.copy()
+        self.feed_channels(x.T)
+
+    def feed_channels(self, block: np.ndarray) -> None:
+        """Add samples given channel-major, (m, n), following the previous ones (copied)."""
+        self.append(block)
+        self.consume()
+
+    def append(self, block: np.ndarray) -> None:
+        """First half of :meth:`feed_channels`: copy ``block`` (m, n) behind the pending samples.
+        With :meth:`consume` run by another thread, the caller's block may be reused as soon
+        as this returns; ``append`` must not run while ``consume`` does."""
+        if block.ndim != 2 or block.shape[0] != self.m:
+            raise ValueError(f"channel-major block must have shape ({self.m}, n), got {block.shape}")
+        n = block.shape[1]
+        self.n_samples += n
+        need = self._fill + n
+        if need > self._buf.shape[1]:  # grows to nperseg + the largest block, then stays
+            grown = np.empty((self.m, max(need, self.nperseg + n)))
+            grown[:, :self._fill] = self._buf[:, :self._fill]
+            self._buf = grown
+        self._buf[:, self._fill:need] = block
+        self._fill = need
+
+    def consume(self) -> None:
+        """Second half of :meth:`feed_channels`: every complete segment of the pending samples
+        into the sum; the carry-over (< nperseg samples) stays. The heavy numpy/BLAS work
+        releases the GIL, so a reader thread can fetch the next block meanwhile."""
+        need = self._fill
+        if need < self.nperseg:
             return
-        n_seg = (buf.shape[0] - self.nperseg) // self.step + 1
-        view = np.lib.stride_tricks.sliding_window_view(buf, self.nperseg, axis=0)[::self.step][:n_seg]
+        n_seg = (need - self.nperseg) // self.step + 1
+        view = np.lib.stride_tricks.sliding_window_view(self._buf[:, :need], self.nperseg, axis=1)[:, ::self.step]
         for s0 in range(0, n_seg, self.batch):
-            self._add_segments(view[s0:s0 + self.batch])  # (b, m, nperseg)
+            self._add_segments(view[:, s0:min(s0 + self.batch, n_seg)])  # (m, b, nperseg)
         self.n_segments += n_seg
-        self._carry = buf[n_seg * self.step:].copy()
+        used = n_seg * self.step
+        self._buf[:, :need - used] = self._buf[:, used:need]  # the carry-over (numpy handles the overlap)
+        self._fill = need - used
+
+    def _work(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Views of reused buffers for ``b <= batch`` segments: windowed (m, b, nperseg), spectra
+        (m, b, n_f) complex, Z (n_f, 2m, b); allocated once (no page faults per batch)."""
+        if self._bufs is None:
+            self._bufs = (np.empty((self.m, self.batch, self.nperseg)),
+                          np.empty((self.m, self.batch, self.n_f), dtype=complex),
+                          np.empty((self.n_f, 2 * self.m, self.batch)))
+        w, X, Z = self._bufs
+        return w[:, :b], X[:, :b], Z[:, :, :b]
 
     def _add_segments(self, seg: np.ndarray) -> None:
+        w, X, Z = self._work(seg.shape[1])
         if self.detrend == "constant":
-            seg = seg - seg.mean(axis=-1, keepdims=True)
+            np.subtract(seg, seg.mean(axis=-1, keepdims=True), out=w)
+            w *= self.window
         elif self.detrend == "linear":
-            seg = scipy.signal.detrend(seg, type="linear", axis=-1)
-        elif self.detrend not in (False, None, "none"):
-            raise ValueError(f"unsupported detrend {self.detrend!r}")
-        X = np.fft.rfft(seg * self.window, axis=-1)  # (b, m, n_f)
-        Xf = np.ascontiguousarray(X.transpose(2, 1, 0))  # (n_f, m, b)
-        self._sum += Xf @ Xf.conj().transpose(0, 2, 1)
+            np.multiply(scipy.signal.detrend(seg, type="linear", axis=-1), self.window, out=w)
+        else:
+            np.multiply(seg, self.window, out=w)
+        X = _rfft(w, X)
+        Z[:, :self.m] = X.real.transpose(2, 0, 1)
+        Z[:, self.m:] = X.imag.transpose(2, 0, 1)
+        self._gram += np.matmul(Z, Z.transpose(0, 2, 1), out=self._gram_batch)  # symmetric: BLAS syrk
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         """``f`` (n_f,) and the averaged one-sided density ``S`` (n_f, m, m)."""
         if self.n_segments == 0:
             raise ValueError(f"fewer samples ({self.n_samples}) than one segment ({self.nperseg})")
         f = np.fft.rfftfreq(self.nperseg, 1.0 / self.fs_hz)
+        m, G = self.m, self._gram
+        S = (G[:, :m, :m] + G[:, m:, m:]) + 1j * (G[:, m:, :m] - G[:, :m, m:])
         scale = 1.0 / (self.fs_hz * np.sum(self.window**2))
-        S = self._sum * (scale / self.n_segments)
+        S *= scale / self.n_segments
         if self.nperseg % 2:
             S[1:] *= 2.0
         else:
@@ -133,12 +199,17 @@ class MomentAccumulator:
         self.peak_abs = np.zeros(n_channels)
 
     def feed(self, chunk: np.ndarray) -> None:
-        x = np.asarray(chunk, dtype=float)
-        self.n += x.shape[0]
-        self.sum += x.sum(axis=0)
-        self.sum_sq += np.einsum("ij,ij->j", x, x)
-        if x.shape[0]:
-            self.peak_abs = np.maximum(self.peak_abs, np.max(np.abs(x), axis=0))
+        """Add samples (n, n_channels)."""
+        self.feed_channels(np.asarray(chunk, dtype=float).T)
+
+    def feed_channels(self, block: np.ndarray) -> None:
+        """Add samples given channel-major, (n_channels, n)."""
+        x = np.asarray(block, dtype=float)
+        self.n += x.shape[1]
+        self.sum += x.sum(axis=1)
+        self.sum_sq += np.einsum("ij,ij->i", x, x)
+        if x.shape[1]:
+            self.peak_abs = np.maximum(self.peak_abs, np.maximum(x.max(axis=1), -x.min(axis=1)))
 
     def rms(self) -> np.ndarray:
         return np.sqrt(self.sum_sq / max(self.n, 1))

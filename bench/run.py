@@ -36,6 +36,7 @@ ENTRIES: list[tuple[str, tuple[str, ...]]] = [
     ("bench.bench_fullscale:run_point", ("full_scale_point_ms",)),
     ("bench.bench_fullscale:run_reproduce", ("reproduce_quick_s",)),
     ("bench.bench_analyze:run", ("analyze_mb_per_s", "analyze_peak_rss_mb")),
+    ("bench.bench_analyze_limit:run", ("analyze_fft_limit_ratio",)),
     ("bench.bench_longrun:run", ("long_run_rss_growth_pct",)),
     ("bench.bench_gui:run", ("gui_refresh_ms",)),
     ("bench.bench_control:run", ("control_update_ms",)),

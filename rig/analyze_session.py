@@ -1,6 +1,6 @@
 """Offline analysis of session files: spectra, FRFs, model comparison, full-scale comfort.
 
-One pass over the file in chunks (:meth:`SessionFile.iter_chunks`) feeds a Welch
+One pass over the file in large blocks (:func:`rig.session_blocks.iter_channel_blocks`) feeds a Welch
 cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
 ``scipy.signal.welch``/``csd`` for the recorded parameters), running moments and the
 streamed W_b 5-s rms values (:mod:`analysis.streaming_comfort`); memory does not depend on
@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,9 +39,10 @@ from rig.out_paths import check_out_dir, folder_names, place, write_text_nofollo
 from rig.progress import StageProgress
 from rig.discrepancy import compare_channel
 from rig.session_file import SessionFile, SessionFileError, attr_text as _text, open_session
+from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, block_rows, iter_channel_blocks
 
 COMPARISON_BAND_HZ = (3.0, 20.0)
-PROGRESS_MIN_CHUNKS = 16  # files of fewer chunks (~2 M samples) are read without a progress report
+PROGRESS_MIN_CHUNKS = 16  # files of fewer blocks (~4 M samples) are read without a progress report
 COMFORT_CHANNEL_LOCATION = "carbody_centre_z"
 SESSION_KEYS = ("rig_name", "session_name", "backend", "speed_kmh_full_scale", "scale_factor", "track_class", "seed",
                 "created_utc", "abort_reason")
@@ -54,7 +56,7 @@ class AnalysisOptions:
     welch: WelchParams = WelchParams()
     band_hz: tuple[float, float] = COMPARISON_BAND_HZ
     channels: tuple[str, ...] | None = None
-    chunk_samples: int = 1 << 17
+    chunk_samples: int = DEFAULT_BLOCK_SAMPLES  # rows per read (whole HDF5 chunks)
     comfort_interval_s: float = 5.0
     model_file: str | None = None  # --model FILE: compare against this model (rig.model_file)
 
@@ -136,15 +138,24 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
     acc = CsdAccumulator(len(cols), fs, p)
     moments = MomentAccumulator(len(cols))
     interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
-    n_chunks = -(-sf.n_samples // max(1, options.chunk_samples))
+    n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
     with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
                        quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
-        for start, block in sf.iter_chunks(cols, options.chunk_samples):
-            acc.feed(block)
-            moments.feed(block)
-            if interval_rms is not None:
-                interval_rms.feed(block[:, comfort_idx] * scale)  # acceleration scale phi, time scale 1
-            progress.advance(f"{(start + len(block)) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+        # The segment FFTs of block k run on a second thread while this one reads block k + 1
+        # (h5py holds the GIL; numpy's FFT and BLAS release it). One block in flight at a time.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rig-analyze-csd") as fft_thread:
+            busy = None
+            for start, block in iter_channel_blocks(sf, cols, options.chunk_samples):  # (n_cols, n), reused
+                moments.feed_channels(block)
+                if interval_rms is not None:
+                    interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
+                if busy is not None:
+                    busy.result()  # the previous block's segments are done: its buffer may take the next
+                acc.append(block)
+                busy = fft_thread.submit(acc.consume)
+                progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+            if busy is not None:
+                busy.result()
     f, S = acc.result()
     P = psd_from_csd(S)
     rms = moments.rms()
