@@ -47,7 +47,7 @@ class CsdAccumulator:
     per FFT call (memory ~ 3 x 8 x m x batch x nperseg bytes).
     """
 
-    def __init__(self, n_channels: int, fs_hz: float, params: WelchParams, max_segments_per_batch: int = 16):
+    def __init__(self, n_channels: int, fs_hz: float, params: WelchParams, max_segments_per_batch: int = 32):
         if params.noverlap is None:
             raise ValueError("CsdAccumulator needs resolved WelchParams (noverlap set)")
         self.m = int(n_channels)
@@ -61,6 +61,14 @@ class CsdAccumulator:
         if self.detrend not in ("constant", "linear", False, None, "none"):
             raise ValueError(f"unsupported detrend {self.detrend!r}")
         self.window = scipy.signal.get_window(params.window, self.nperseg)
+        # constant detrend in the frequency domain: rfft((x - mu) w) = rfft(x w) - mu rfft(w), applied
+        # on the bins where rfft(w) exceeds its own rounding (Hann: bins 0 and 1); the samples are
+        # stored minus a per-channel offset (the first block's mean), so mu stays of the order of the
+        # fluctuation and the FFT's rounding is that of the detrended segment, as in scipy
+        w_f = np.fft.rfft(self.window)
+        self._w_bins = np.flatnonzero(np.abs(w_f) > 64 * np.finfo(float).eps * np.sum(np.abs(self.window)))
+        self._w_f = w_f[self._w_bins]
+        self._offset = None
         self.batch = max(1, int(max_segments_per_batch))
         self.n_f = self.nperseg // 2 + 1
         self._gram = np.zeros((self.n_f, 2 * self.m, 2 * self.m))  # sum of Z Z^T, Z = [Re X; Im X]
@@ -98,7 +106,12 @@ class CsdAccumulator:
             grown = np.empty((self.m, max(need, self.nperseg + n)))
             grown[:, :self._fill] = self._buf[:, :self._fill]
             self._buf = grown
-        self._buf[:, self._fill:need] = block
+        if self.detrend == "constant":
+            if self._offset is None:
+                self._offset = block.mean(axis=1, keepdims=True) if n else np.zeros((self.m, 1))
+            np.subtract(block, self._offset, out=self._buf[:, self._fill:need])
+        else:
+            self._buf[:, self._fill:need] = block
         self._fill = need
 
     def consume(self) -> None:
@@ -129,14 +142,13 @@ class CsdAccumulator:
 
     def _add_segments(self, seg: np.ndarray) -> None:
         w, X, Z = self._work(seg.shape[1])
-        if self.detrend == "constant":
-            np.subtract(seg, seg.mean(axis=-1, keepdims=True), out=w)
-            w *= self.window
-        elif self.detrend == "linear":
+        if self.detrend == "linear":
             np.multiply(scipy.signal.detrend(seg, type="linear", axis=-1), self.window, out=w)
         else:
             np.multiply(seg, self.window, out=w)
         X = _rfft(w, X)
+        if self.detrend == "constant":
+            X[..., self._w_bins] -= seg.mean(axis=-1, keepdims=True) * self._w_f
         Z[:, :self.m] = X.real.transpose(2, 0, 1)
         Z[:, self.m:] = X.imag.transpose(2, 0, 1)
         self._gram += np.matmul(Z, Z.transpose(0, 2, 1), out=self._gram_batch)  # symmetric: BLAS syrk

@@ -160,7 +160,8 @@ def run(quick: bool = False) -> list[dict]:
     return [record(KEY, "rig analyze throughput / FFT-only throughput (same data, same run)", d["ratio"],
                    "of the FFT-only rate", "the segment FFTs and cross-spectra alone, data in memory",
                    d["limit_mb_per_s"], "MB/s", d["ratio"], "analyzer / FFT work alone",
-                   f">= {TARGET_RATIO:g}", met(d["ratio"], ">=", TARGET_RATIO), notes, quick, **d)]
+                   f">= {TARGET_RATIO:g}", met(d["ratio"], ">=", TARGET_RATIO), notes, quick,
+                   **{k: v for k, v in d.items() if k != "ratio"})]
 
 
 if __name__ == "__main__":  # python -m bench.bench_analyze_limit FILE: measure an existing session file
