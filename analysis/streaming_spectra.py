@@ -6,13 +6,14 @@ the same parameters (segment starts ``0, step, 2 step, ...`` with ``step = npers
 noverlap``, no boundary extension, no padding, trailing samples that do not fill a segment
 dropped), with the same periodic window (``scipy.signal.get_window``), the same per-segment
 detrend and the same one-sided density scaling. So the result equals scipy's to rounding
-(relative differences ~1e-13), whatever the chunk sizes. Memory: the carry-over of at most
+(relative differences ~1e-13; see docs/analysis.md for large offsets), whatever the chunk sizes. Memory: the carry-over of at most
 ``nperseg`` samples, one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
 
 How (the work per chunk, no per-segment or per-pair Python loop): the samples are kept
 channel-major, ``(m, n)`` float64, so each segment is a contiguous row of a strided view;
-a batch of ``b`` segments is detrended and windowed into one ``(m, b, nperseg)`` array and
-transformed by one ``numpy.fft.rfft`` call; its real and imaginary parts are copied into
+a batch of ``b`` segments is windowed into one ``(m, b, nperseg)`` array and transformed by
+one ``numpy.fft.rfft`` call (a constant detrend is then subtracted in the frequency domain,
+see ``__init__``); its real and imaginary parts are copied into
 ``Z`` ``(n_f, 2m, b)`` (``[Re X; Im X]`` per frequency) and the whole cross-spectral sum
 is one batched real product ``G += Z Z^T`` (``(n_f, 2m, 2m)``, symmetric). At the end
 ``Re S = G_rr + G_ii`` and ``Im S = G_ir - G_ri`` (with ``X = R + iI``: ``X_i conj(X_j) =
@@ -94,9 +95,8 @@ class CsdAccumulator:
         self.consume()
 
     def append(self, block: np.ndarray) -> None:
-        """First half of :meth:`feed_channels`: copy ``block`` (m, n) behind the pending samples.
-        With :meth:`consume` run by another thread, the caller's block may be reused as soon
-        as this returns; ``append`` must not run while ``consume`` does."""
+        """First half of :meth:`feed_channels`: copy ``block`` (m, n) behind the pending samples
+        (the caller's block may be reused as soon as this returns)."""
         if block.ndim != 2 or block.shape[0] != self.m:
             raise ValueError(f"channel-major block must have shape ({self.m}, n), got {block.shape}")
         n = block.shape[1]
@@ -108,7 +108,8 @@ class CsdAccumulator:
             self._buf = grown
         if self.detrend == "constant":
             if self._offset is None:
-                self._offset = block.mean(axis=1, keepdims=True) if n else np.zeros((self.m, 1))
+                mu = block.mean(axis=1, keepdims=True) if n else np.zeros((self.m, 1))
+                self._offset = np.where(np.isfinite(mu), mu, 0.0)  # any constant is exact; NaN/inf are not
             np.subtract(block, self._offset, out=self._buf[:, self._fill:need])
         else:
             self._buf[:, self._fill:need] = block
@@ -116,8 +117,7 @@ class CsdAccumulator:
 
     def consume(self) -> None:
         """Second half of :meth:`feed_channels`: every complete segment of the pending samples
-        into the sum; the carry-over (< nperseg samples) stays. The heavy numpy/BLAS work
-        releases the GIL, so a reader thread can fetch the next block meanwhile."""
+        into the sum; the carry-over (< nperseg samples) stays."""
         need = self._fill
         if need < self.nperseg:
             return

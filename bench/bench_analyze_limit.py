@@ -2,16 +2,17 @@
 
 A session is generated (:mod:`bench.gen_session`; 2 GB, ``--quick``: 120 MB) and three
 things are timed on it, interleaved (FFT, analyzer, FFT, analyzer; best of each), in this
-process:
+process, on one thread each:
 
 - **the limit**: the FFT work the analyzer does, alone, on data already in memory: a block
   of the file's ``/ai`` (engineering units, float64, channel-major; 2^22 samples, the whole
   file if shorter) cut into the analyzer's segments (``WelchParams`` defaults: 8192 samples,
   50 % overlap, Hann), each windowed, transformed (``numpy.fft.rfft`` over a 2-D stack of
   segments) and multiplied into the cross-spectral sum of every channel pair (one batched
-  real Gram product per batch). No I/O, no detrending, no carry-over, no moments; the batch
-  size is the faster of 16 and 32 segments. Its rate in samples/s is expressed as file MB/s
-  (times the file's bytes per sample) to compare with the analyzer.
+  real Gram product per batch). No I/O, no detrending, no carry-over, no moments; batches of
+  16 and of 32 segments, the faster counts. The block is cycled until as many samples as the
+  file holds are done (the same work as the analyzer's, timed over a similar span). Its rate
+  in samples/s is expressed as file MB/s (times the file's bytes per sample).
 - **the analyzer**: :func:`rig.analyze_session.compute` on the opened file (the streaming
   pass: reading, CSD, moments, W_b series, then the FRFs, coherences, model comparison and
   summary); opening/validating the file (its probe child), interpreter start-up, figures and
@@ -83,16 +84,16 @@ def _limit_block(path: Path) -> tuple[np.ndarray, dict]:
     return x, facts
 
 
-def _time_limit(x: np.ndarray, facts: dict) -> dict:
+def _time_limit(x: np.ndarray, facts: dict, batch: int) -> dict:
+    """The FFT work over as many samples as the file holds (the in-memory block cycled), so the
+    limit is timed over about the same span as the analyzer (a short best-of on a shared
+    machine would pick a lucky moment)."""
     import scipy.signal
 
     window = scipy.signal.get_window(facts["window"], facts["nperseg"])
-    best = {}
-    for batch in (16, 32):
-        t, _ = fft_work_s(x, facts["nperseg"], facts["noverlap"], window, batch)
-        best[batch] = t
-    batch = min(best, key=best.get)
-    return {"seconds": best[batch], "batch": batch, "samples": x.shape[1]}
+    passes = max(1, round(facts["n_samples"] / x.shape[1]))
+    seconds = sum(fft_work_s(x, facts["nperseg"], facts["noverlap"], window, batch)[0] for _ in range(passes))
+    return {"seconds": seconds, "batch": batch, "samples": passes * x.shape[1]}
 
 
 def _time_analyzer(path: Path) -> dict:
@@ -114,8 +115,8 @@ def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
     x, facts = _limit_block(path)
     mb_per_sample = file_mb / facts["n_samples"]
     limits, analyzers = [], []
-    for _ in range(max(1, repeats)):
-        limits.append(_time_limit(x, facts))
+    for k in range(max(2, repeats)):  # interleaved; the batch size of the limit alternates 16, 32
+        limits.append(_time_limit(x, facts, (16, 32)[k % 2]))
         analyzers.append(_time_analyzer(path))
     del x
     lim = min(limits, key=lambda r: r["seconds"] / r["samples"])
@@ -146,7 +147,7 @@ def run(quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="bench-analyze-limit-") as tmp:
         path = Path(tmp) / f"session-{int(size_mb)}mb.h5"
         facts = generate(path, size_mb)
-        d = measure(path, repeats=2)
+        d = measure(path, repeats=4 if quick else 2)
         path.unlink()
     d["generate_s"] = facts["wall_s"]
     notes = (f"{d['file_mb']:.0f} MB session ({d['n_samples'] / d['fs_hz'] / 3600:.2f} h, {d['n_channels']} channels "

@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,21 +140,12 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
     n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
     with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
                        quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
-        # The segment FFTs of block k run on a second thread while this one reads block k + 1
-        # (h5py holds the GIL; numpy's FFT and BLAS release it). One block in flight at a time.
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rig-analyze-csd") as fft_thread:
-            busy = None
-            for start, block in iter_channel_blocks(sf, cols, options.chunk_samples):  # (n_cols, n), reused
-                moments.feed_channels(block)
-                if interval_rms is not None:
-                    interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
-                if busy is not None:
-                    busy.result()  # the previous block's segments are done: its buffer may take the next
-                acc.append(block)
-                busy = fft_thread.submit(acc.consume)
-                progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
-            if busy is not None:
-                busy.result()
+        for start, block in iter_channel_blocks(sf, cols, options.chunk_samples):  # (n_cols, n), reused buffer
+            acc.feed_channels(block)
+            moments.feed_channels(block)
+            if interval_rms is not None:
+                interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
+            progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
     f, S = acc.result()
     P = psd_from_csd(S)
     rms = moments.rms()

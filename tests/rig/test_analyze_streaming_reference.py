@@ -77,3 +77,22 @@ def test_probe_walks_a_file_of_many_chunks_quickly(tmp_path):
     t0 = time.perf_counter()
     probe_file(path)  # raises SessionFileError ("hangs") on a timeout
     assert time.perf_counter() - t0 < 9.0
+
+
+@pytest.mark.parametrize("offset,window", [(1e3, "hann"), (-50.0, "blackmanharris"), (7.0, "tukey")])
+def test_frequency_domain_detrend_keeps_scipy_precision_under_large_offsets(offset, window):
+    from analysis.streaming_spectra import CsdAccumulator
+
+    rng = np.random.default_rng(11)
+    x = scipy.signal.lfilter([1.0], [1.0, -0.98], rng.standard_normal((120_000, 2)), axis=0)
+    x[:, 1] = 0.5 * x[:, 0] + 0.1 * x[:, 1]
+    x += offset * np.array([1.0, -0.3]) + np.linspace(0.0, 0.2, len(x))[:, None]  # offset and a slow drift
+    p = WelchParams(2048, None, window).resolved(len(x))
+    acc = CsdAccumulator(2, 2000.0, p, max_segments_per_batch=7)
+    for k in range(0, len(x), 30_001):
+        acc.feed(x[k:k + 30_001])
+    _, S = acc.result()
+    _, P_ref = scipy.signal.welch(x, fs=2000.0, axis=0, **p.kwargs())
+    _, c_ref = scipy.signal.csd(x[:, 1], x[:, 0], fs=2000.0, **p.kwargs())
+    np.testing.assert_allclose(np.real(S[:, [0, 1], [0, 1]]), P_ref, rtol=1e-9)
+    np.testing.assert_allclose(S[:, 0, 1], c_ref, rtol=1e-9, atol=1e-12 * np.abs(c_ref).max())
