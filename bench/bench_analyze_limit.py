@@ -13,10 +13,11 @@ process, on one thread each:
   16 and of 32 segments, the faster counts. The block is cycled until as many samples as the
   file holds are done (the same work as the analyzer's, timed over a similar span). Its rate
   in samples/s is expressed as file MB/s (times the file's bytes per sample).
-- **the analyzer**: :func:`rig.analyze_session.compute` on the opened file (the streaming
-  pass: reading, CSD, moments, W_b series, then the FRFs, coherences, model comparison and
-  summary); opening/validating the file (its probe child), interpreter start-up, figures and
-  writing outputs are *not* included (they are in the end-to-end figures below).
+- **the analyzer**: :func:`rig.analyze_session.stream` on the opened file, the streaming pass
+  ``rig analyze`` makes (reading, Welch CSD, moments, W_b series); opening/validating the file
+  (its probe child), interpreter start-up, the results (FRFs, coherences, model comparison:
+  :func:`rig.analyze_session.compute` is timed too, in the notes), figures and writing outputs
+  are *not* included (they are in the end-to-end figure below).
 - **end to end**: ``python -m rig analyze FILE --no-figures`` in a subprocess (start-up,
   probe, analysis, summary and exports; no figures: ``analyze_mb_per_s`` times it with figures).
 
@@ -97,15 +98,20 @@ def _time_limit(x: np.ndarray, facts: dict, batch: int) -> dict:
 
 
 def _time_analyzer(path: Path) -> dict:
-    from rig.analyze_session import AnalysisOptions, compute
+    from rig.analyze_session import COMFORT_CHANNEL_LOCATION, AnalysisOptions, check_inputs, compute, stream
     from rig.session_file import open_session
 
+    options = AnalysisOptions()
     t0 = time.perf_counter()
     with open_session(path) as sf:
         t1 = time.perf_counter()
-        result = compute(sf, AnalysisOptions())
+        cols = check_inputs(sf, options)
+        comfort = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
+        acc, _, _ = stream(sf, cols, options, comfort)
         t2 = time.perf_counter()
-    return {"seconds": t2 - t1, "open_s": t1 - t0, "n_segments": result.summary["welch"]["n_segments"]}
+        compute(sf, options)
+        t3 = time.perf_counter()
+    return {"seconds": t2 - t1, "compute_s": t3 - t2, "open_s": t1 - t0, "n_segments": acc.n_segments}
 
 
 def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
@@ -118,13 +124,17 @@ def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
     for k in range(max(2, repeats)):  # interleaved; the batch size of the limit alternates 16, 32
         limits.append(_time_limit(x, facts, (16, 32)[k % 2]))
         analyzers.append(_time_analyzer(path))
+    block_samples = x.shape[1]
     del x
     lim = min(limits, key=lambda r: r["seconds"] / r["samples"])
     ana = min(analyzers, key=lambda r: r["seconds"])
     out = {"file_mb": file_mb, **facts, "load_average_1min_before": round(load_before, 2),
            "limit_mb_per_s": lim["samples"] / lim["seconds"] * mb_per_sample, "limit_batch": lim["batch"],
-           "limit_block_samples": lim["samples"], "limit_runs_s": [round(r["seconds"], 3) for r in limits],
+           "limit_block_samples": block_samples, "limit_samples_processed": lim["samples"],
+           "limit_runs_s": [round(r["seconds"], 3) for r in limits],
            "analyzer_mb_per_s": file_mb / ana["seconds"], "analyzer_s": ana["seconds"], "open_s": ana["open_s"],
+           "compute_mb_per_s": file_mb / min(r["compute_s"] for r in analyzers),
+           "compute_s": min(r["compute_s"] for r in analyzers),
            "analyzer_runs_s": [round(r["seconds"], 3) for r in analyzers], "n_segments": ana["n_segments"]}
     if cli:
         with tempfile.TemporaryDirectory(prefix="bench-limit-out-") as out_dir:
@@ -152,10 +162,12 @@ def run(quick: bool = False) -> list[dict]:
     d["generate_s"] = facts["wall_s"]
     notes = (f"{d['file_mb']:.0f} MB session ({d['n_samples'] / d['fs_hz'] / 3600:.2f} h, {d['n_channels']} channels "
              f"at {d['fs_hz']:g} Hz, generated){'; --quick: 120 MB instead of 2 GB' if quick else ''}; "
-             f"analyzer (rig.analyze_session.compute, the streaming pass and the results; no start-up, no file "
-             f"probe, no figures) {d['analyzer_mb_per_s']:.0f} MB/s ({d['analyzer_s']:.2f} s); FFT work alone "
-             f"(window, rfft, all cross-spectra; {d['limit_block_samples']} samples in memory, batches of "
-             f"{d['limit_batch']}) {d['limit_mb_per_s']:.0f} MB/s; end to end `rig analyze --no-figures` "
+             f"analyzer (rig.analyze_session.stream: the streaming pass, reading, CSD, moments, W_b series; no "
+             f"start-up, no file probe, no figures) {d['analyzer_mb_per_s']:.0f} MB/s ({d['analyzer_s']:.2f} s); "
+             f"with the results (compute: FRFs, coherences, model comparison, summary) "
+             f"{d['compute_mb_per_s']:.0f} MB/s ({d['compute_s']:.2f} s); FFT work alone "
+             f"(window, rfft, all cross-spectra; a block of {d['limit_block_samples']} samples in memory, cycled "
+             f"to the file's {d['n_samples']}, batches of {d['limit_batch']}) {d['limit_mb_per_s']:.0f} MB/s; end to end `rig analyze --no-figures` "
              f"{d['cli_mb_per_s']:.0f} MB/s ({d['cli_s']:.1f} s, peak RSS {d['cli_peak_rss_mb']:.0f} MB); "
              f"1-min load average {d['load_average_1min_before']:g} before, {d['load_average_1min_after']:g} after")
     return [record(KEY, "rig analyze throughput / FFT-only throughput (same data, same run)", d["ratio"],

@@ -126,15 +126,13 @@ def check_inputs(sf: SessionFile, options: AnalysisOptions) -> list[int]:
     return sorted(cols)
 
 
-def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> SessionResult:
-    """One streaming pass over ``sf``; returns arrays and the summary dict (the summary of docs/analysis.md)."""
-    cols = check_inputs(sf, options)
+def stream(sf: SessionFile, cols: list[int], options: AnalysisOptions = AnalysisOptions(),
+           comfort_idx: int | None = None) -> tuple[CsdAccumulator, MomentAccumulator, StreamingIntervalRms | None]:
+    """The one pass over the file: the Welch CSD of ``cols``, their moments and (``comfort_idx``,
+    an index into ``cols``) the W_b 5-s rms series; returns the three accumulators."""
     fs = sf.sample_rate_hz
-    p = options.welch.resolved(sf.n_samples)
-    names = [sf.names[i] for i in cols]
-    comfort_idx = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
     scale = float(sf.attrs["scale_factor"])
-    acc = CsdAccumulator(len(cols), fs, p)
+    acc = CsdAccumulator(len(cols), fs, options.welch.resolved(sf.n_samples))
     moments = MomentAccumulator(len(cols))
     interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
     n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
@@ -146,6 +144,18 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
             if interval_rms is not None:
                 interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
             progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+    return acc, moments, interval_rms
+
+
+def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> SessionResult:
+    """One streaming pass over ``sf``; returns arrays and the summary dict (the summary of docs/analysis.md)."""
+    cols = check_inputs(sf, options)
+    fs = sf.sample_rate_hz
+    p = options.welch.resolved(sf.n_samples)
+    names = [sf.names[i] for i in cols]
+    comfort_idx = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
+    scale = float(sf.attrs["scale_factor"])
+    acc, moments, interval_rms = stream(sf, cols, options, comfort_idx)
     f, S = acc.result()
     P = psd_from_csd(S)
     rms = moments.rms()
