@@ -1,6 +1,6 @@
 """Offline analysis of session files: spectra, FRFs, model comparison, full-scale comfort.
 
-One pass over the file in chunks (:meth:`SessionFile.iter_chunks`) feeds a Welch
+One pass over the file in large blocks (:func:`rig.session_blocks.iter_channel_blocks`) feeds a Welch
 cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
 ``scipy.signal.welch``/``csd`` for the recorded parameters), running moments and the
 streamed W_b 5-s rms values (:mod:`analysis.streaming_comfort`); memory does not depend on
@@ -38,9 +38,10 @@ from rig.out_paths import check_out_dir, folder_names, place, write_text_nofollo
 from rig.progress import StageProgress
 from rig.discrepancy import compare_channel
 from rig.session_file import SessionFile, SessionFileError, attr_text as _text, open_session
+from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, block_rows, iter_channel_blocks
 
 COMPARISON_BAND_HZ = (3.0, 20.0)
-PROGRESS_MIN_CHUNKS = 16  # files of fewer chunks (~2 M samples) are read without a progress report
+PROGRESS_MIN_CHUNKS = 16  # files of fewer blocks (~4 M samples) are read without a progress report
 COMFORT_CHANNEL_LOCATION = "carbody_centre_z"
 SESSION_KEYS = ("rig_name", "session_name", "backend", "speed_kmh_full_scale", "scale_factor", "track_class", "seed",
                 "created_utc", "abort_reason")
@@ -54,7 +55,7 @@ class AnalysisOptions:
     welch: WelchParams = WelchParams()
     band_hz: tuple[float, float] = COMPARISON_BAND_HZ
     channels: tuple[str, ...] | None = None
-    chunk_samples: int = 1 << 17
+    chunk_samples: int = DEFAULT_BLOCK_SAMPLES  # rows per read (whole HDF5 chunks)
     comfort_interval_s: float = 5.0
     model_file: str | None = None  # --model FILE: compare against this model (rig.model_file)
 
@@ -125,6 +126,27 @@ def check_inputs(sf: SessionFile, options: AnalysisOptions) -> list[int]:
     return sorted(cols)
 
 
+def stream(sf: SessionFile, cols: list[int], options: AnalysisOptions = AnalysisOptions(),
+           comfort_idx: int | None = None) -> tuple[CsdAccumulator, MomentAccumulator, StreamingIntervalRms | None]:
+    """The one pass over the file: the Welch CSD of ``cols``, their moments and (``comfort_idx``,
+    an index into ``cols``) the W_b 5-s rms series; returns the three accumulators."""
+    fs = sf.sample_rate_hz
+    scale = float(sf.attrs["scale_factor"])
+    acc = CsdAccumulator(len(cols), fs, options.welch.resolved(sf.n_samples))
+    moments = MomentAccumulator(len(cols))
+    interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
+    n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
+    with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
+                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
+        for start, block in iter_channel_blocks(sf, cols, options.chunk_samples):  # (n_cols, n), reused buffer
+            acc.feed_channels(block)
+            moments.feed_channels(block)
+            if interval_rms is not None:
+                interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
+            progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+    return acc, moments, interval_rms
+
+
 def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> SessionResult:
     """One streaming pass over ``sf``; returns arrays and the summary dict (the summary of docs/analysis.md)."""
     cols = check_inputs(sf, options)
@@ -133,18 +155,7 @@ def compute(sf: SessionFile, options: AnalysisOptions = AnalysisOptions()) -> Se
     names = [sf.names[i] for i in cols]
     comfort_idx = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
     scale = float(sf.attrs["scale_factor"])
-    acc = CsdAccumulator(len(cols), fs, p)
-    moments = MomentAccumulator(len(cols))
-    interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
-    n_chunks = -(-sf.n_samples // max(1, options.chunk_samples))
-    with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
-                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
-        for start, block in sf.iter_chunks(cols, options.chunk_samples):
-            acc.feed(block)
-            moments.feed(block)
-            if interval_rms is not None:
-                interval_rms.feed(block[:, comfort_idx] * scale)  # acceleration scale phi, time scale 1
-            progress.advance(f"{(start + len(block)) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+    acc, moments, interval_rms = stream(sf, cols, options, comfort_idx)
     f, S = acc.result()
     P = psd_from_csd(S)
     rms = moments.rms()
