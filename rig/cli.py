@@ -61,16 +61,26 @@ def _add_verbosity(p: argparse.ArgumentParser) -> None:
                        help="also print the details: every session event, every file written, every warning")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _invoked(argv: list[str] | None) -> str | None:
+    """The sub-command named on the command line (the first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``rig`` parser. Given the command line, only the invoked sub-command gets its
+    arguments (``add_arguments`` of some commands imports the models); the others are listed
+    by name and help alone, which is all ``rig --help`` shows."""
     from rig import __version__
 
     parser = _Parser(prog="rig", description="Scale-model rail vehicle test rig: sessions, models, analysis.")
     parser.add_argument("--version", action="version", version=f"rig {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    invoked = _invoked(argv)
     for module in _commands():
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
-        module.add_arguments(p)
-        _add_verbosity(p)
+        if argv is None or module.NAME == invoked:
+            module.add_arguments(p)
+            _add_verbosity(p)
         p.set_defaults(_run=module.run)
     return parser
 
@@ -78,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from rig.config import ConfigError
 
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
