@@ -295,10 +295,11 @@ def _write_one(result: SessionResult, folder: Path, figures: bool, exports: bool
         else:
             s["exports"] += [write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
     if figures or report:
-        from rig.report import session_figures, write_figures
+        from rig.report import session_pages, session_title
+        from rig.report_pages import write_pages
 
-        figs = session_figures(result)
-        written = write_figures(figs, folder, s, png=figures, pdf=folder / "report.pdf" if report else None)
+        written = write_pages(session_pages(result), folder, s, session_title(s), png=figures,
+                              pdf=folder / "report.pdf" if report else None)
         s["figures"] = written["png"]
         if report:
             s["report"] = written["pdf"]

@@ -58,11 +58,37 @@ def masked(y: np.ndarray, coherence: np.ndarray | None, threshold: float = COHER
     return out
 
 
-def _psd_figure(result, name: str):
+#: figure layouts: a single axes, or the FRF's magnitude/phase/coherence stack
+SINGLE, STACK = "single", "stack"
+
+
+def new_figure(layout: str):
+    """An empty Figure of ``layout`` (:data:`SINGLE` 8.27 x 5.5 in, :data:`STACK` 8.27 x 7.5 in)."""
     plt = _plt()
+    if layout == STACK:
+        fig, _ = plt.subplots(3, 1, figsize=(8.27, 7.5), sharex=True, gridspec_kw={"height_ratios": [2, 1, 1]})
+    else:
+        fig, _ = plt.subplots(figsize=(8.27, 5.5))
+    return fig
+
+
+def blank(fig) -> None:
+    """Take the data off a painted figure so that the next page can be painted on it: its lines,
+    spans, texts and legends go, the axes with their ticks (costly to build) stay."""
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.patches, *ax.collections, *ax.texts]:
+            artist.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.relim()  # no data left: the limits come from the next page's data alone
+        ax.set_prop_cycle(None)  # colours start again at C0, as on a new axes
+
+
+def _psd_figure(result, name: str, fig=None):
     s, f = result.summary, result.f
     sel = _sel(f)
-    fig, ax = plt.subplots(figsize=(8.27, 5.5))
+    fig = fig or new_figure(SINGLE)
+    ax = fig.axes[0]
     ax.loglog(f[sel], result.psd[name][sel], label="measured (Welch)", color="C0")
     unit = s["channels"][name]["unit"]
     title = f"PSD of {name}"
@@ -79,7 +105,7 @@ def _psd_figure(result, name: str):
                   + f" over {cmp['band_hz'][0]:g}-{cmp['band_hz'][1]:g} Hz")
     for k, fa in enumerate(s["bogie_base_anti_peaks_hz"]):
         ax.axvline(fa, color="0.55", ls=":", lw=0.8, label="bogie-base anti-peaks" if k == 0 else None)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=9, y=1.0)  # y given: no search for overlaps above the axes (there are none)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(psd_label(unit))
     ax.grid(True, which="both", alpha=0.3)
@@ -88,27 +114,27 @@ def _psd_figure(result, name: str):
     return fig
 
 
-def _drives_figure(result, drives: list[str]):
-    plt = _plt()
+def _drives_figure(result, drives: list[str], fig=None):
     f = result.f
     sel = _sel(f)
-    fig, ax = plt.subplots(figsize=(8.27, 5.5))
+    fig = fig or new_figure(SINGLE)
+    ax = fig.axes[0]
     for n in drives:
         ax.loglog(f[sel], result.psd[n][sel], label=n, lw=1)
-    ax.set_title("PSD of the drive loopbacks", fontsize=9)
+    ax.set_title("PSD of the drive loopbacks", fontsize=9, y=1.0)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(psd_label(result.summary["channels"][drives[0]]["unit"]))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
+    fig.rig_right_margin = 0.97
     return fig
 
 
-def _frf_figure(result, resp: str):
-    plt = _plt()
+def _frf_figure(result, resp: str, fig=None):
     f = result.f
     sel = _sel(f)
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(8.27, 7.5), sharex=True,
-                                        gridspec_kw={"height_ratios": [2, 1, 1]})
+    fig = fig or new_figure(STACK)
+    ax1, ax2, ax3 = fig.axes
     unit = None
     for k, ((r, d), (H, coh)) in enumerate((key, v) for key, v in result.frf.items() if key[0] == resp):
         unit = result.summary["frf"][f"{r}/{d}"]["unit"]
@@ -119,7 +145,7 @@ def _frf_figure(result, resp: str):
     for fa in result.summary["bogie_base_anti_peaks_hz"]:
         ax1.axvline(fa, color="0.55", ls=":", lw=0.8)
     ax1.set_title(f"H1 FRF: {resp} from each drive loopback (single input; drawn where coherence "
-                  f"≥ {COHERENCE_MIN:g})", fontsize=9)
+                  f"≥ {COHERENCE_MIN:g})", fontsize=9, y=1.0)
     ax1.set_ylabel(f"|H1| ({pretty_unit(unit or '').replace('(V)', 'V')})")
     ax1.grid(True, which="both", alpha=0.3)
     ax1.legend(fontsize=8)
@@ -132,21 +158,29 @@ def _frf_figure(result, resp: str):
     ax3.set_ylabel("coherence (-)")
     ax3.set_xlabel("frequency (Hz)")
     ax3.grid(True, which="both", alpha=0.3)
+    fig.rig_right_margin = 0.97
     return fig
 
 
-def session_figures(result) -> list[tuple[str, object]]:
-    """[(file stem, matplotlib Figure)] for one :class:`rig.analyze_session.SessionResult`."""
+def session_pages(result) -> list[tuple[str, str, object]]:
+    """[(file stem, layout, paint)] for one :class:`rig.analyze_session.SessionResult`:
+    ``paint(fig)`` draws the page on a blank figure of ``layout`` and returns it."""
     ch = result.summary["channels"]
     responses = [n for n in result.psd if not is_loopback(ch[n]["location"])]
     drives = [n for n in result.psd if is_loopback(ch[n]["location"])]
-    figs = [(f"psd_{n}", _psd_figure(result, n)) for n in responses]
+    pages = [(f"psd_{n}", SINGLE, lambda fig, n=n: _psd_figure(result, n, fig)) for n in responses]
     if drives:
-        figs.append(("psd_drives", _drives_figure(result, drives)))
+        pages.append(("psd_drives", SINGLE, lambda fig: _drives_figure(result, drives, fig)))
     for n in responses:
         if any(r == n for r, _ in result.frf):
-            figs.append((f"frf_{n}", _frf_figure(result, n)))
-    return figs
+            pages.append((f"frf_{n}", STACK, lambda fig, n=n: _frf_figure(result, n, fig)))
+    return pages
+
+
+def session_figures(result) -> list[tuple[str, object]]:
+    """[(file stem, matplotlib Figure)] for one :class:`rig.analyze_session.SessionResult`,
+    one new figure each (:func:`rig.report_pages.write_pages` paints them on two reused ones)."""
+    return [(stem, paint(new_figure(layout))) for stem, layout, paint in session_pages(result)]
 
 
 def comparison_figures(results: list, stems: list[str], rows: list[dict]) -> list[tuple[str, object]]:
@@ -212,6 +246,8 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
     plt = _plt()
     from matplotlib.backends.backend_pdf import PdfPages
 
+    from rig.report_pages import dress
+
     title = title or (session_title(summary) if summary else "Comparison of sessions")
     written = []
     pages = PdfPages(pdf, metadata={"Title": title.replace("\n", " - "), "Creator": "rig analyze"}) if pdf else None
@@ -223,9 +259,7 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
             pages.savefig(page)
             plt.close(page)
         for stem, fig in figs:
-            fig.suptitle(title, fontsize=7.5)
-            fig.subplots_adjust(left=0.1, right=getattr(fig, "rig_right_margin", 0.97), bottom=0.1, top=0.86,
-                                hspace=0.12)
+            dress(fig, title)
             if png:
                 path = Path(folder) / f"{safe_name(stem, 'figure')}.png"  # stems hold channel names
                 fig.savefig(path, dpi=110)
