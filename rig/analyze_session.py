@@ -349,18 +349,19 @@ def _compute_or_refuse(sf: SessionFile, options: AnalysisOptions) -> SessionResu
 
 
 def analyze_files(paths: list[str | Path], out_dir: str | Path, options: AnalysisOptions = AnalysisOptions(),
-                  figures: bool = True, exports: bool = True, report: bool = True) -> dict:
+                  figures: bool = True, exports: bool = True, report: bool = True, probe: bool = True) -> dict:
     """Analyse one or more files. One file: ``out_dir/summary.json`` (+ figures, psd.csv,
     psd.uff, frf.uff, report.pdf). Several: ``out_dir/<stem>/...`` per file plus
     ``out_dir/comparison.json``, ``comparison.csv``, overlay figures and ``comparison.pdf``.
-    Every file is opened and validated before anything is computed. Returns the summary
-    (one file) or the comparison dict (several)."""
+    Every file is opened and validated before anything is computed (``probe=False``: files
+    this process recorded itself, not walked first in a child, see ``open_session``). Returns
+    the summary (one file) or the comparison dict (several)."""
     paths = [Path(p) for p in paths]
     out = Path(out_dir)
     opened = []
     try:
         for p in paths:
-            sf = open_session(p)
+            sf = open_session(p, probe=probe)
             opened.append(sf)
             check_inputs(sf, options)
         results = [_compute_or_refuse(sf, options) for sf in opened]
@@ -422,8 +423,8 @@ def _output_timing(sf: SessionFile) -> tuple[dict | None, list[str]]:
 
 def analyze(path: str | Path, out_dir: str | Path, params: WelchParams = WelchParams(),
             band_hz: tuple[float, float] = COMPARISON_BAND_HZ, figures: bool = True,
-            model_file: str | None = None) -> dict:
+            model_file: str | None = None, probe: bool = True) -> dict:
     """One file, as ``rig analyze`` does it: ``out_dir/summary.json`` and, with ``figures``,
     the PNG figures, the exports and ``report.pdf``; returns the summary."""
     return analyze_files([path], out_dir, AnalysisOptions(welch=params, band_hz=tuple(band_hz), model_file=model_file),
-                         figures=figures, exports=figures, report=figures)
+                         figures=figures, exports=figures, report=figures, probe=probe)

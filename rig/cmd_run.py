@@ -235,7 +235,8 @@ def run(args) -> int:
     if not args.no_figures:
         from rig.analyze_session import analyze
 
-        summary = analyze(out, out.with_suffix("").as_posix() + "-analysis", model_file=model_file)
+        summary = analyze(out, out.with_suffix("").as_posix() + "-analysis", model_file=model_file,
+                          probe=False)  # the file this process has just recorded and closed
         for name, cmp in summary["model_comparison"].items():
             signed = cmp.get("mean_db_error")
             bias = "" if signed is None else f", mean error {signed:+.2f} dB"

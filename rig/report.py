@@ -13,6 +13,7 @@ import numpy as np
 
 from drivers.interfaces import is_loopback
 from rig.labels import pretty_unit, psd_label
+from rig.mpl import plain_log_ticks
 from rig.out_paths import safe_name
 
 F_PLOT_HZ = (0.5, 100.0)
@@ -111,6 +112,7 @@ def _psd_figure(result, name: str, fig=None):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     fig.rig_right_margin = 0.74  # the legend sits right of the axes, off the data
+    plain_log_ticks(ax)
     return fig
 
 
@@ -127,6 +129,7 @@ def _drives_figure(result, drives: list[str], fig=None):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.rig_right_margin = 0.97
+    plain_log_ticks(ax)
     return fig
 
 
@@ -159,6 +162,8 @@ def _frf_figure(result, resp: str, fig=None):
     ax3.set_xlabel("frequency (Hz)")
     ax3.grid(True, which="both", alpha=0.3)
     fig.rig_right_margin = 0.97
+    for ax in fig.axes:
+        plain_log_ticks(ax)
     return fig
 
 
@@ -202,6 +207,7 @@ def comparison_figures(results: list, stems: list[str], rows: list[dict]) -> lis
         ax.set_ylabel(f"PSD ({results[0].summary['channels'][n]['unit']})²/Hz")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
+        plain_log_ticks(ax)
         figs.append((f"overlay_psd_{n}", fig))
     unit = pretty_unit(results[0].summary["channels"].get(rows[0]["comfort_channel"] or "", {}).get("unit", ""))
     cols = ["session", "rod", "class", "speed (km/h)", f"rms ({unit or '-'})", "a_w (m/s²)", "N_MVz (-)",

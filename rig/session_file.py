@@ -157,11 +157,13 @@ def attr_text(value) -> str:
     return str(value)
 
 
-def open_session(path: str | Path) -> SessionFile:
+def open_session(path: str | Path, probe: bool = True) -> SessionFile:
     """Open and validate; works on files being recorded (SWMR) and on cut-short files.
 
     Files are opened with ``locking=False``: a reader holding an HDF5 file lock would make
-    the recorder's final re-open (to write ``status``) fail while a session is recorded."""
+    the recorder's final re-open (to write ``status``) fail while a session is recorded.
+    ``probe=False`` skips the walk of the file in a child process (:func:`probe_file`), for
+    a file this process has just recorded and closed itself."""
     p = Path(path)
     if not p.exists():
         raise SessionFileError(f"{p}: file not found")
@@ -169,7 +171,8 @@ def open_session(path: str | Path) -> SessionFile:
         raise SessionFileError(f"{p}: is a directory, not a session file")
     if not p.is_file():
         raise SessionFileError(f"{p}: not a regular file (a device or a pipe is not a session file)")
-    probe_file(p)
+    if probe:
+        probe_file(p)
     h5 = open_h5(p)
     try:
         return _to_si(_validate(p, h5))
