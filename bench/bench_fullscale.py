@@ -14,7 +14,8 @@ available as soon as ``rig/cmd_reproduce.py`` exists (the benchmark's own ``--qu
 ``--no-figures``: the PNGs cost about as much as the study and would not fit its minute). Baseline, same way: the start-up of
 the CLI (``python -m rig --help``), so the ratio says how many start-ups the study costs.
 
-Issue #10 sets no targets for these two; the targets below are provisional (marked so).
+Issue #10 set no targets for these two (``full_scale_point_ms``'s is provisional); issue #20
+sets ``reproduce_quick_s`` < 10 s with the figures (the full run; ``--quick`` still skips them).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ POINT_BASELINE = "the same evaluation with a per-frequency numpy.linalg.solve lo
 REFERENCE_BASELINE = "12-DOF scale-model PSD prediction, 4,096 frequencies (reference workload)"
 POINT_TARGET_MS = 250.0  # provisional: a 600-point study grid within ~2.5 minutes
 REPRO_BASELINE = "CLI start-up (python -m rig --help, subprocess)"
-REPRO_TARGET_S = 60.0  # provisional: a quick study should be quick
+REPRO_TARGET_S = 10.0  # issue #20: rig reproduce --quick under 10 s, with its figures
 K_T_BASELINE_N_PER_M = 5.77e6
 SPEED_KMH = 300.0
 
@@ -81,11 +82,14 @@ def full_scale_point(quick: bool = False) -> dict:
 
 
 def reproduce_quick(quick: bool = False) -> dict:
-    target = f"<= {REPRO_TARGET_S:g} s (provisional)"
+    target = f"< {REPRO_TARGET_S:g} s (with figures)"
     if not module_available("rig.cmd_reproduce"):
         return missing(REPRO_KEY, REPRO_FIGURE, "s", REPRO_BASELINE, target,
                        "rig reproduce (helper #5) not on this branch: no rig/cmd_reproduce.py", quick)
     env = child_env()
+    import os
+
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as tmp:
         cmd = [sys.executable, "-m", "rig", "reproduce", "--quick", "--out", str(Path(tmp) / "r")]
         proc = run_measured(cmd + (["--no-figures"] if quick else []), env=env, timeout_s=1800)
@@ -95,10 +99,11 @@ def reproduce_quick(quick: bool = False) -> dict:
     startup = min(run_measured([sys.executable, "-m", "rig", "--help"], env=env, timeout_s=120)["wall_s"]
                   for _ in range(2))
     notes = (f"subprocess wall time, start-up included; peak RSS {proc['peak_rss_mb']:.0f} MB; "
-             f"reproduction.json {'written' if wrote else 'NOT written'}")
+             f"reproduction.json {'written' if wrote else 'NOT written'}; load {load:.2f} before, "
+             f"{os.getloadavg()[0]:.2f} after, {os.cpu_count()} cores")
     notes += "; --quick: --no-figures (JSON only)" if quick else "; with the four figures"
     return record(REPRO_KEY, REPRO_FIGURE, proc["wall_s"], "s", REPRO_BASELINE, startup, "s", proc["wall_s"] / startup,
-                  "study / CLI start-up", target, met(proc["wall_s"], "<=", REPRO_TARGET_S), notes, quick,
+                  "study / CLI start-up", target, met(proc["wall_s"], "<", REPRO_TARGET_S), notes, quick,
                   peak_rss_mb=proc["peak_rss_mb"], reproduction_json_written=wrote)
 
 

@@ -35,6 +35,7 @@ ENTRIES: list[tuple[str, tuple[str, ...]]] = [
     ("bench.bench_session:run", ("session_realtime_factor",)),
     ("bench.bench_fullscale:run_point", ("full_scale_point_ms",)),
     ("bench.bench_fullscale:run_reproduce", ("reproduce_quick_s",)),
+    ("bench.bench_startup:run", ("run_default_wall_s",)),
     ("bench.bench_analyze:run", ("analyze_mb_per_s", "analyze_peak_rss_mb")),
     ("bench.bench_longrun:run", ("long_run_rss_growth_pct",)),
     ("bench.bench_gui:run", ("gui_refresh_ms",)),
