@@ -123,8 +123,12 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def write_figures(r: dict, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    return [fig7(r, out_dir / "fig7_psd_300kmh.png"), fig9(r, out_dir / "fig9_ride_index_vs_kt.png"),
-            fig10(r, out_dir / "fig10_baseline_vs_optimum.png"), fig11(r, out_dir / "fig11_centre_vs_wall.png"),
-            fig_no_yaw_rod_force(r, out_dir / "no_yaw_rod_force_psd.png")]
+#: (function, file name) of every figure, in order
+FIGURES = ((fig7, "fig7_psd_300kmh.png"), (fig9, "fig9_ride_index_vs_kt.png"),
+           (fig10, "fig10_baseline_vs_optimum.png"), (fig11, "fig11_centre_vs_wall.png"),
+           (fig_no_yaw_rod_force, "no_yaw_rod_force_psd.png"))
+
+
+def write_figures(r: dict, out_dir: Path, which: slice = slice(None)) -> list[Path]:
+    """Write the figures (``which``: a part of :data:`FIGURES`); returns their paths."""
+    return [fn(r, Path(out_dir) / name) for fn, name in FIGURES[which]]

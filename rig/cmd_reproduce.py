@@ -70,9 +70,13 @@ def run(args) -> int:
     write_json(out / "reproduction.json", result)
     progress(f"wrote {out / 'reproduction.json'}")
     if not args.no_figures:
-        from analysis.reproduce_figures import write_figures
+        from analysis.reproduce_figures import FIGURES, write_figures
+        from rig.forked import in_two_processes
 
-        for p in write_figures(result, out):
+        # two figures here, three in a forked child (about equal halves of the drawing)
+        in_two_processes(lambda: write_figures(result, out, slice(0, 2)),
+                         lambda: write_figures(result, out, slice(2, None)), f"figures in {out}")
+        for p in (out / name for _fn, name in FIGURES):
             progress(f"wrote {p}")
     h, paper = result["at_300kmh"], result["paper"]
     progress(f"300 km/h, floor centre: a_w {h['a_w_baseline']:.4f} -> {h['a_w_optimal']:.4f} m/s^2 "

@@ -10,9 +10,6 @@ the time of the slower half; the output is the same as written one after the oth
 """
 from __future__ import annotations
 
-import os
-import sys
-import threading
 from pathlib import Path
 
 from rig.out_paths import safe_name
@@ -86,17 +83,12 @@ def write_pdf(pages, pdf: Path, title: str, summary: dict | None, with_png_in: P
     return written
 
 
-def _can_fork() -> bool:
-    """A child can draw the PDF: fork exists, there are two cores, and no other thread runs
-    (a thread's lock held at the fork would stay held in the child)."""
-    return hasattr(os, "fork") and (os.cpu_count() or 1) > 1 and threading.active_count() == 1
-
-
 def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool = True, pdf: Path | None = None,
                 parallel: bool = True) -> dict:
     """Save each page as ``folder/<stem>.png`` and/or as a page of ``pdf`` (after the summary
-    page of ``summary``). ``parallel``: the PDF in a forked child when both are written.
-    Returns {"png": [paths], "pdf": path or None}."""
+    page of ``summary``). ``parallel``: the PDF in a forked child when both are written
+    (:func:`rig.forked.in_two_processes`). Returns {"png": [paths], "pdf": path or None}."""
+    from rig.forked import can_fork, in_two_processes
     from rig.mpl import pyplot
 
     pyplot()  # matplotlib imported and set up before any fork: the child inherits it
@@ -105,40 +97,8 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
         if pdf is not None:
             write_pdf(pages, pdf, title, summary)
         return {"png": written, "pdf": str(pdf) if pdf is not None else None}
-    if not (parallel and _can_fork()):
+    if not (parallel and can_fork()):
         return {"png": write_pdf(pages, pdf, title, summary, with_png_in=folder), "pdf": str(pdf)}
-    read_end, write_end = os.pipe()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:  # the child: the PDF, then leave without running the parent's exit handlers
-        os.close(read_end)
-        code = 0
-        try:
-            write_pdf(pages, pdf, title, summary)
-        except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises it
-            os.write(write_end, f"{type(exc).__name__}: {exc}".encode("utf-8", "replace")[:2000])
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(write_end)
-    done = False
-    try:
-        written = write_pngs(pages, folder, title)
-        with os.fdopen(read_end, "rb") as errors:
-            read_end = None
-            message = errors.read().decode("utf-8", "replace")
-        _, status = os.waitpid(pid, 0)
-        done = True
-        if os.waitstatus_to_exitcode(status) != 0:
-            raise OSError(f"{pdf}: writing the report failed ({message or f'status {status}'})")
-    finally:
-        if read_end is not None:
-            os.close(read_end)
-        if not done:  # this process failed or was interrupted: the child's PDF is not wanted
-            try:
-                os.kill(pid, 9)
-                os.waitpid(pid, 0)
-            except OSError:
-                pass
+    written = in_two_processes(lambda: write_pngs(pages, folder, title), lambda: write_pdf(pages, pdf, title, summary),
+                               str(pdf))
     return {"png": written, "pdf": str(pdf)}

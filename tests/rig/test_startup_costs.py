@@ -137,9 +137,9 @@ def test_reused_figures_and_the_forked_report_write_the_same_pages(analysed_resu
     from rig.report import session_figures, session_pages, session_title, write_figures
     from rig.report_pages import write_pages
 
-    from rig.report_pages import _can_fork
+    from rig.forked import can_fork
 
-    assert _can_fork()  # this test checks the forked path (2 cores here, no other thread)
+    assert can_fork()  # this test checks the forked path (2 cores here, no other thread)
     r = analysed_result
     title = session_title(r.summary)
     one_by_one, parallel, serial = tmp_path / "new-figure-each", tmp_path / "parallel", tmp_path / "serial"
@@ -166,6 +166,6 @@ def test_a_failing_forked_report_is_an_error_naming_the_report(analysed_result, 
 
     r = analysed_result
     pdf = tmp_path / "no-such-folder" / "report.pdf"
-    with pytest.raises(OSError, match="writing the report failed.*No such file"):
+    with pytest.raises(OSError, match="report.pdf: writing it failed.*No such file"):
         write_pages(session_pages(r)[:1], tmp_path, r.summary, session_title(r.summary), pdf=pdf, parallel=True)
     assert not pdf.exists()

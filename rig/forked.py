@@ -1,0 +1,65 @@
+"""Two pieces of independent work at once: one in this process, one in a forked child.
+
+For drawing figures (matplotlib holds the GIL, so threads would not help): the child
+inherits every module already imported and the data, writes its files and leaves with
+``os._exit``; this process does its part, then waits. Without ``fork``, with one core, or
+with another thread running (its locks would stay held in the child), both run here one
+after the other. The result is the same either way.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Callable
+
+
+def can_fork() -> bool:
+    return hasattr(os, "fork") and (os.cpu_count() or 1) > 1 and threading.active_count() == 1
+
+
+def in_two_processes(here: Callable[[], object], there: Callable[[], None], what: str,
+                     parallel: bool = True) -> object:
+    """Run ``there`` in a forked child while ``here`` runs in this process; returns what
+    ``here`` returns. A failure of the child raises OSError naming ``what`` (e.g. the file it
+    writes) and the child's error; if ``here`` fails or is interrupted the child is killed."""
+    if not (parallel and can_fork()):
+        there()
+        return here()
+    read_end, write_end = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:  # the child: its part, then leave without running the parent's exit handlers
+        os.close(read_end)
+        code = 0
+        try:
+            there()
+        except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises it
+            os.write(write_end, f"{type(exc).__name__}: {exc}".encode("utf-8", "replace")[:2000])
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(write_end)
+    reaped = False
+    try:
+        result = here()
+        with os.fdopen(read_end, "rb") as errors:
+            read_end = None
+            message = errors.read().decode("utf-8", "replace")
+        _, status = os.waitpid(pid, 0)
+        reaped = True
+        code = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            raise OSError(f"{what}: writing it failed ({message or f'exit status {code}'})")
+        return result
+    finally:
+        if read_end is not None:
+            os.close(read_end)
+        if not reaped:  # this process failed or was interrupted: the child's work is not wanted
+            try:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except OSError:
+                pass
