@@ -2,9 +2,9 @@
 
 For drawing figures (matplotlib holds the GIL, so threads would not help): the child
 inherits every module already imported and the data, writes its files and leaves with
-``os._exit``; this process does its part, then waits. Without ``fork``, with one core, or
-with another thread running (its locks would stay held in the child), both run here one
-after the other. The result is the same either way.
+``os._exit``; this process does its part, then waits. Without ``fork``, with one core, or with
+another thread running (its locks would stay held in the child), both run here one after
+the other. The result is the same either way.
 """
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ from typing import Callable
 
 
 def can_fork() -> bool:
+    """fork exists, two cores, and no other Python thread runs (the child uses no Qt, so the
+    native threads of a live view's process do not matter: they are simply absent there)."""
     return hasattr(os, "fork") and (os.cpu_count() or 1) > 1 and threading.active_count() == 1
 
 

@@ -112,13 +112,42 @@ def test_plain_log_axis_has_the_same_ticks_and_labels_as_the_default(tmp_path):
     assert any("×" in t for _, t in plain) and not any("$" in t for _, t in plain)
 
 
-@pytest.fixture(scope="module")
-def analysed_result(default_session_file):
-    from rig.analyze_session import AnalysisOptions, compute
-    from rig.session_file import open_session
+# The forked paths run in a fresh process: this one may hold threads of earlier tests, and
+# then (rightly) does not fork.
+_PAGES = """
+import json, sys
+from pathlib import Path
+from rig.analyze_session import AnalysisOptions, compute
+from rig.forked import can_fork
+from rig.report import session_figures, session_pages, session_title, write_figures
+from rig.report_pages import write_pages
+from rig.session_file import open_session
 
-    with open_session(default_session_file) as sf:
-        return compute(sf, AnalysisOptions())
+with open_session(sys.argv[1]) as sf:
+    r = compute(sf, AnalysisOptions())
+out = Path(sys.argv[2])
+title = session_title(r.summary)
+done = {"can_fork": can_fork()}
+d = out / "new-figure-each"; d.mkdir()
+done["one_by_one"] = write_figures(session_figures(r), d, r.summary, pdf=d / "report.pdf")["png"]
+for name, parallel in (("parallel", True), ("serial", False)):
+    d = out / name; d.mkdir()
+    done[name] = write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel)["png"]
+try:
+    write_pages(session_pages(r)[:1], out, r.summary, title, pdf=out / "no-such-folder" / "report.pdf")
+except OSError as exc:
+    done["failure"] = str(exc)
+print(json.dumps(done))
+"""
+
+
+@pytest.fixture(scope="module")
+def written_pages(default_session_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pages")
+    proc = subprocess.run([sys.executable, "-c", _PAGES, str(default_session_file), str(out)], env=rig_env(),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out, json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _pixels(path):
@@ -133,39 +162,59 @@ def _pdf_text(path) -> list[str]:
     return [page.extract_text() for page in PdfReader(str(path)).pages]
 
 
-def test_reused_figures_and_the_forked_report_write_the_same_pages(analysed_result, tmp_path):
-    from rig.report import session_figures, session_pages, session_title, write_figures
-    from rig.report_pages import write_pages
-
-    from rig.forked import can_fork
-
-    assert can_fork()  # this test checks the forked path (2 cores here, no other thread)
-    r = analysed_result
-    title = session_title(r.summary)
-    one_by_one, parallel, serial = tmp_path / "new-figure-each", tmp_path / "parallel", tmp_path / "serial"
-    for d in (one_by_one, parallel, serial):
-        d.mkdir()
-    ref = write_figures(session_figures(r), one_by_one, r.summary, pdf=one_by_one / "report.pdf")
-    par = write_pages(session_pages(r), parallel, r.summary, title, pdf=parallel / "report.pdf", parallel=True)
-    ser = write_pages(session_pages(r), serial, r.summary, title, pdf=serial / "report.pdf", parallel=False)
-    names = [p.rsplit("/", 1)[1] for p in ref["png"]]
-    assert len(names) == 7 and [p.rsplit("/", 1)[1] for p in par["png"]] == names
-    assert [p.rsplit("/", 1)[1] for p in ser["png"]] == names
+def test_reused_figures_and_the_forked_report_write_the_same_pages(written_pages):
+    out, done = written_pages
+    assert done["can_fork"]  # the forked path was the one taken (2 cores, one thread)
+    names = [p.rsplit("/", 1)[1] for p in done["one_by_one"]]
+    assert len(names) == 7
+    assert [p.rsplit("/", 1)[1] for p in done["parallel"]] == names == [p.rsplit("/", 1)[1] for p in done["serial"]]
     for name in names:  # the same pixels: reusing a figure leaves nothing of the previous page
-        a = _pixels(one_by_one / name)
-        assert np.array_equal(a, _pixels(parallel / name)), name
-        assert np.array_equal(a, _pixels(serial / name)), name
-    text = _pdf_text(one_by_one / "report.pdf")
+        a = _pixels(out / "new-figure-each" / name)
+        assert np.array_equal(a, _pixels(out / "parallel" / name)), name
+        assert np.array_equal(a, _pixels(out / "serial" / name)), name
+    text = _pdf_text(out / "new-figure-each" / "report.pdf")
     assert len(text) == 8 and "Session summary" in text[0] and "PSD of" in text[1]
-    assert _pdf_text(parallel / "report.pdf") == text == _pdf_text(serial / "report.pdf")
+    assert _pdf_text(out / "parallel" / "report.pdf") == text == _pdf_text(out / "serial" / "report.pdf")
 
 
-def test_a_failing_forked_report_is_an_error_naming_the_report(analysed_result, tmp_path):
-    from rig.report import session_pages, session_title
-    from rig.report_pages import write_pages
+def test_a_failing_forked_report_is_an_error_naming_the_report(written_pages):
+    out, done = written_pages
+    assert "report.pdf: writing it failed" in done["failure"] and "No such file" in done["failure"]
+    assert not (out / "no-such-folder").exists()
 
-    r = analysed_result
-    pdf = tmp_path / "no-such-folder" / "report.pdf"
-    with pytest.raises(OSError, match="report.pdf: writing it failed.*No such file"):
-        write_pages(session_pages(r)[:1], tmp_path, r.summary, session_title(r.summary), pdf=pdf, parallel=True)
-    assert not pdf.exists()
+
+_TWO = """
+import json, os, sys, time
+from pathlib import Path
+from rig.forked import can_fork, in_two_processes
+
+tmp = Path(sys.argv[1])
+there_file, late = tmp / "there.txt", tmp / "late.txt"
+result = in_two_processes(lambda: "here", lambda: there_file.write_text(str(os.getpid())), "there.txt")
+
+def there():
+    time.sleep(1.5)
+    late.write_text("the child outlived a failed parent")
+
+def here():
+    raise ValueError("this side failed")
+
+try:
+    in_two_processes(here, there, "late.txt")
+    raised = ""
+except ValueError as exc:
+    raised = str(exc)
+time.sleep(2.5)
+print(json.dumps({"can_fork": can_fork(), "result": result, "pid": os.getpid(), "there_pid": int(there_file.read_text()),
+                  "raised": raised, "late_written": late.exists()}))
+"""
+
+
+def test_two_processes_do_both_parts_and_a_failing_parent_kills_the_child(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", _TWO, str(tmp_path)], env=rig_env(), capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    done = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert done["can_fork"] and done["result"] == "here"
+    assert done["there_pid"] != done["pid"]  # written by another process
+    assert done["raised"] == "this side failed" and not done["late_written"]
