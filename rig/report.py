@@ -73,6 +73,12 @@ def new_figure(layout: str):
     return fig
 
 
+def dress(fig, title: str) -> None:
+    """The session metadata as super-title and the page margins (legend room on the right)."""
+    fig.suptitle(title, fontsize=7.5)
+    fig.subplots_adjust(left=0.1, right=getattr(fig, "rig_right_margin", 0.97), bottom=0.1, top=0.86, hspace=0.12)
+
+
 def blank(fig) -> None:
     """Take the data off a painted figure so that the next page can be painted on it: its lines,
     spans, texts and legends go, the axes with their ticks (costly to build) stay."""
@@ -184,7 +190,7 @@ def session_pages(result) -> list[tuple[str, str, object]]:
 
 def session_figures(result) -> list[tuple[str, object]]:
     """[(file stem, matplotlib Figure)] for one :class:`rig.analyze_session.SessionResult`,
-    one new figure each (:func:`rig.report_pages.write_pages` paints them on two reused ones)."""
+    one new figure each (``rig.report_pages.write_pages`` paints them on two reused ones)."""
     return [(stem, paint(new_figure(layout))) for stem, layout, paint in session_pages(result)]
 
 
@@ -251,8 +257,6 @@ def write_figures(figs: list[tuple[str, object]], folder: Path, summary: dict | 
     the sessions. Returns {"png": [paths], "pdf": path or None}."""
     plt = _plt()
     from matplotlib.backends.backend_pdf import PdfPages
-
-    from rig.report_pages import dress
 
     title = title or (session_title(summary) if summary else "Comparison of sessions")
     written = []

@@ -15,18 +15,11 @@ from pathlib import Path
 from rig.out_paths import safe_name
 
 PNG_DPI = 110
-SUPTITLE_FONTSIZE = 7.5
-
-
-def dress(fig, title: str) -> None:
-    """The session metadata as super-title and the page margins (legend room on the right)."""
-    fig.suptitle(title, fontsize=SUPTITLE_FONTSIZE)
-    fig.subplots_adjust(left=0.1, right=getattr(fig, "rig_right_margin", 0.97), bottom=0.1, top=0.86, hspace=0.12)
 
 
 def _painted(pages, title: str):
     """Yield (stem, figure) with each page painted on the reused figure of its layout."""
-    from rig.report import blank, new_figure
+    from rig.report import blank, dress, new_figure
 
     figures = {}
     try:
