@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from analysis.plot_labels import plain_log_ticks  # noqa: E402
+
 LABELS = {"centre": "floor centre", "front_bogie": "above front bogie", "wall_front_bogie": "near wall, above front bogie"}
 
 
@@ -117,6 +119,8 @@ def fig_no_yaw_rod_force(r: dict, path: Path) -> Path:
 
 
 def _save(fig, path: Path) -> Path:
+    for ax in fig.axes:
+        plain_log_ticks(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
