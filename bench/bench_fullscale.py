@@ -101,7 +101,7 @@ def reproduce_quick(quick: bool = False) -> dict:
     notes = (f"subprocess wall time, start-up included; peak RSS {proc['peak_rss_mb']:.0f} MB; "
              f"reproduction.json {'written' if wrote else 'NOT written'}; load {load:.2f} before, "
              f"{os.getloadavg()[0]:.2f} after, {os.cpu_count()} cores")
-    notes += "; --quick: --no-figures (JSON only)" if quick else "; with the four figures"
+    notes += "; --quick: --no-figures (JSON only)" if quick else "; with its five figures"
     return record(REPRO_KEY, REPRO_FIGURE, proc["wall_s"], "s", REPRO_BASELINE, startup, "s", proc["wall_s"] / startup,
                   "study / CLI start-up", target, met(proc["wall_s"], "<", REPRO_TARGET_S), notes, quick,
                   peak_rss_mb=proc["peak_rss_mb"], reproduction_json_written=wrote)
