@@ -13,6 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from analysis.plot_labels import plain_log_ticks  # noqa: E402
+
 LABELS = {"centre": "floor centre", "front_bogie": "above front bogie", "wall_front_bogie": "near wall, above front bogie"}
 
 
@@ -117,14 +119,20 @@ def fig_no_yaw_rod_force(r: dict, path: Path) -> Path:
 
 
 def _save(fig, path: Path) -> Path:
+    for ax in fig.axes:
+        plain_log_ticks(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def write_figures(r: dict, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    return [fig7(r, out_dir / "fig7_psd_300kmh.png"), fig9(r, out_dir / "fig9_ride_index_vs_kt.png"),
-            fig10(r, out_dir / "fig10_baseline_vs_optimum.png"), fig11(r, out_dir / "fig11_centre_vs_wall.png"),
-            fig_no_yaw_rod_force(r, out_dir / "no_yaw_rod_force_psd.png")]
+#: (function, file name) of every figure, in order
+FIGURES = ((fig7, "fig7_psd_300kmh.png"), (fig9, "fig9_ride_index_vs_kt.png"),
+           (fig10, "fig10_baseline_vs_optimum.png"), (fig11, "fig11_centre_vs_wall.png"),
+           (fig_no_yaw_rod_force, "no_yaw_rod_force_psd.png"))
+
+
+def write_figures(r: dict, out_dir: Path, which: slice = slice(None)) -> list[Path]:
+    """Write the figures (``which``: a part of :data:`FIGURES`); returns their paths."""
+    return [fn(r, Path(out_dir) / name) for fn, name in FIGURES[which]]

@@ -3,6 +3,8 @@ commands that draw nothing never pay for it); the PDF text kept as text (TrueTyp
 report can be searched and its words extracted."""
 from __future__ import annotations
 
+from analysis.plot_labels import plain_log_label, plain_log_ticks  # noqa: F401 - the report's helpers
+
 
 def pyplot():
     import matplotlib
