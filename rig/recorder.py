@@ -3,10 +3,17 @@
 Crash safety follows the SWMR recipe: the file is created in the oldest format SWMR
 allows (:data:`LIBVER`, HDF5 1.10, so that HDF5 1.10/1.12/1.14 tools, MATLAB and HDFView
 read it), every dataset, dimension scale and attribute is created, SWMR is switched on,
-then every block is written by resize + write + flush (every chunk carries a Fletcher-32
-checksum, so corrupt data is detected on reading). A reader can open the file while it is
-written (``h5py.File(path, "r", libver="latest", swmr=True)``); after a crash it holds every
-flushed block and ``status = "recording"`` (``rig recover`` makes it a plain file again).
+then every block is written by resize + write (every chunk carries a Fletcher-32
+checksum, so corrupt data is detected on reading) and the file is flushed on a wall-clock basis:
+after a data write once ``flush_interval_s`` (:data:`FLUSH_INTERVAL_S`, 0.5 s) has passed since
+the last flush or :data:`UNFLUSHED_MAX_BYTES` are waiting (so the disk reserve below still covers
+what one flush puts on disk), before a dataset would hold more than one chunk of rows beyond what
+is on disk (a failed write then leaves its shape at most one chunk past its stored data, as one
+block did when every block was flushed), after every event, and at the end (``flush_interval_s = 0``: after every write).
+A reader can open the file while it is
+written (``h5py.File(path, "r", libver="latest", swmr=True)``) and sees it as of the last flush;
+after a crash (even SIGKILL) it holds every flushed block, so at most the last flush interval is
+lost, and ``status = "recording"`` (``rig recover`` makes it a plain file again).
 :meth:`SessionRecorder.close` leaves SWMR mode and writes the final ``status`` and
 ``abort_reason``.
 
@@ -25,6 +32,7 @@ import errno
 import json
 import os
 import re
+import time
 from pathlib import Path
 
 import h5py
@@ -54,7 +62,9 @@ class DiskFullError(RecorderError):
 
 
 DEFAULT_RESERVE_BYTES = 4 * 1024 * 1024
+FLUSH_INTERVAL_S = 0.5  # wall seconds between flushes of the data writes (crash loss at most this)
 ROOM_PER_WRITE_BYTES = 512 * 1024  # free space wanted before a write (one block of chunks and metadata)
+UNFLUSHED_MAX_BYTES = ROOM_PER_WRITE_BYTES // 2  # flush sooner than FLUSH_INTERVAL_S past this much data
 _POISONED: list = []  # h5py files whose write failed: never touched again (closing them can crash libhdf5)
 
 
@@ -111,12 +121,20 @@ class SessionRecorder:
 
     ``reserve_bytes``: the space kept for the ramp-down and the final status, held by the
     reserve file (0 = no guard); ``io_hook(start_sample)``: called before every data write
-    (the simulated slow disk). After a failed write the file is never touched again
-    (``poisoned``); the final status then goes to the side file ``<file>.status.txt``."""
+    (the simulated slow disk); ``flush_interval_s``: wall seconds between flushes of the data
+    writes (0 = flush every write; see the module docstring). After a failed write the file is
+    never touched again (``poisoned``); the final status then goes to the side file
+    ``<file>.status.txt``."""
 
     def __init__(self, path: str | Path, attrs: dict, ai_meta: dict, ao_names: list[str],
-                 chunk_samples: int = 2000, reserve_bytes: int = DEFAULT_RESERVE_BYTES, io_hook=None):
+                 chunk_samples: int = 2000, reserve_bytes: int = DEFAULT_RESERVE_BYTES, io_hook=None,
+                 flush_interval_s: float = FLUSH_INTERVAL_S):
         self.path = Path(path)
+        self.flush_interval_s = max(0.0, float(flush_interval_s))
+        self.n_flushes = 0  # flushes of the file after data writes or events (for the benchmarks)
+        self._last_flush = time.monotonic()
+        self._unflushed_bytes = 0
+        self._waiting_rows: dict[str, int] = {}  # rows written since the last flush, per dataset
         self.reserve_bytes = max(0, int(reserve_bytes))
         self.reserve_path = self.path.with_name(self.path.name + ".reserve")
         self.io_hook = io_hook
@@ -257,16 +275,39 @@ class SessionRecorder:
 
     def _append(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
         end = start + len(data)
+        waiting = self._waiting_rows.get(ds.name, 0)
+        if waiting and ds.chunks and waiting + len(data) > ds.chunks[0]:
+            self.flush()  # at most one chunk of rows beyond what is on disk (a failed write loses no more)
         try:
             if end > ds.shape[0]:
                 ds.resize(end, axis=0)
             ds[start:end] = data
-            ds.flush()
         except Exception as exc:  # noqa: BLE001 - libhdf5 raises RuntimeError/OSError/ValueError on a failed write
-            self.poisoned = True
-            _POISONED.append(self.f)
-            self._release_reserve()
-            raise RecorderError(f"{self.path}: write failed: {_hdf5_cause(exc)}") from None
+            self._fail(exc)
+        self._unflushed_bytes += int(np.size(data)) * ds.dtype.itemsize
+        self._waiting_rows[ds.name] = waiting + len(data)
+
+    def _fail(self, exc: Exception) -> None:
+        self.poisoned = True
+        _POISONED.append(self.f)
+        self._release_reserve()
+        raise RecorderError(f"{self.path}: write failed: {_hdf5_cause(exc)}") from None
+
+    def flush(self, force: bool = True) -> None:
+        """Flush the file (every dataset's data and metadata) to the OS; ``force=False``: only if
+        ``flush_interval_s`` has passed since the last flush."""
+        now = time.monotonic()
+        if (not force and now - self._last_flush < self.flush_interval_s
+                and self._unflushed_bytes < UNFLUSHED_MAX_BYTES):
+            return
+        try:
+            self.f.flush()
+        except Exception as exc:  # noqa: BLE001 - a deferred write may fail here (disk full, ...)
+            self._fail(exc)
+        self._last_flush = now
+        self._unflushed_bytes = 0
+        self._waiting_rows.clear()
+        self.n_flushes += 1
 
     def _write(self, pairs: list, start: int) -> None:
         if self.io_hook is not None:
@@ -283,17 +324,19 @@ class SessionRecorder:
             if end > self.time.shape[0]:
                 t0 = self.time.shape[0]
                 self._append(self.time, t0, np.arange(t0, end) / self.fs)
+            self.flush(force=False)
         crossed = crossed or self._pending_full
         self._pending_full = None
         if crossed is not None:
             raise crossed
 
     def write_input(self, start: int, volts: np.ndarray) -> None:
-        """Write AI volts (n, n_ai) at sample ``start``; flushed."""
+        """Write AI volts (n, n_ai) at sample ``start``; flushed within ``flush_interval_s``."""
         self._write([(self.ai, volts)], start)
 
     def write_output(self, start: int, volts: np.ndarray, z0_m: np.ndarray) -> None:
-        """Write commanded AO volts (n, n_ao) and excitation z0 (n, 2) at sample ``start``; flushed."""
+        """Write commanded AO volts (n, n_ao) and excitation z0 (n, 2) at sample ``start``; flushed
+        within ``flush_interval_s``."""
         self._write([(self.ao, volts), (self.exc, z0_m)], start)
 
     def event(self, time_s: float, kind: str, detail: str = "") -> None:
@@ -308,6 +351,7 @@ class SessionRecorder:
         k = self.events.shape[0]
         self._append(self.events, k, rec)
         self._append(self.event_index, k, np.array([k]))
+        self.flush()  # events are rare and tell why a session ended: on disk at once
 
     def truncate(self, n_samples: int) -> None:
         """Shorten /ai, /ao, /excitation and /time to at most ``n_samples``."""
@@ -316,7 +360,7 @@ class SessionRecorder:
         for ds in (self.ai, self.ao, self.exc, self.time):
             if ds.shape[0] > n_samples:
                 ds.resize(n_samples, axis=0)
-                ds.flush()
+        self.flush()
 
     def close(self, status: str, abort_reason: str = "", extra_attrs: dict | None = None) -> None:
         """Leave SWMR mode, then reopen to set the final status; never raises.

@@ -78,6 +78,14 @@ def prepare(cfg: Config, out: str | Path, realtime: bool = False) -> PreparedSes
     return PreparedSession(cfg, Path(out), bspec, excitation, attrs, model, LiveBus(), check)
 
 
+def chunk_samples(cfg: Config) -> int:
+    """Rows per HDF5 chunk of a session file: at least a block, 1000 samples and one flush interval
+    (rig.recorder.FLUSH_INTERVAL_S), so that the recorder flushes on time, not per chunk."""
+    from rig.recorder import FLUSH_INTERVAL_S
+
+    return max(cfg.session.block_size, 1000, int(round(FLUSH_INTERVAL_S * cfg.session.sample_rate_hz)))
+
+
 def open_prepared_backend(prepared: PreparedSession):
     try:
         return open_backend(prepared.spec)
@@ -113,7 +121,7 @@ def run_prepared(prepared: PreparedSession, progress: bool = False, runner_hook=
         rec_opts = {"io_hook": backend.extras.get("recorder_io_hook"), **(recorder_options or {})}
         try:
             recorder = SessionRecorder(prepared.out, prepared.attrs, ai_attributes(cfg), list(cfg.daq.ao_channels),
-                                       chunk_samples=max(cfg.session.block_size, 1000), **rec_opts)
+                                       chunk_samples=chunk_samples(cfg), **rec_opts)
         except RecorderError as exc:
             raise ConfigError(str(exc)) from None
         runner = SessionRunner(backend, recorder, prepared.excitation, cfg.n_samples, cfg.session.sample_rate_hz,

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drivers.interfaces import Backend, DaqError, DeviceLostError, InputOverrunError
+from rig.blas import one_blas_thread
 from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
 from rig.health import HealthMonitor
 from drivers.registry import is_simulated
@@ -457,6 +458,12 @@ class SessionRunner:
 
     # -- main ----------------------------------------------------------------------------------
     def run(self, install_signal_handlers: bool = True) -> SessionResult:
+        """Run the session to its end (see the module docstring); BLAS on one thread meanwhile
+        (:mod:`rig.blas`: small blocks, several threads)."""
+        with one_blas_thread():
+            return self._run(install_signal_handlers)
+
+    def _run(self, install_signal_handlers: bool) -> SessionResult:
         t_wall = time.monotonic()
         previous = {}
         if install_signal_handlers and threading.current_thread() is threading.main_thread():
