@@ -33,6 +33,7 @@ ENTRIES: list[tuple[str, tuple[str, ...]]] = [
     ("bench.bench_model:run", ("scale_model_prediction_ms",)),
     ("bench.bench_sim:run", ("sim_realtime_factor",)),
     ("bench.bench_session:run", ("session_realtime_factor",)),
+    ("bench.bench_scale:run", ("session_16ch_10khz_lost_samples",)),
     ("bench.bench_fullscale:run_point", ("full_scale_point_ms",)),
     ("bench.bench_fullscale:run_reproduce", ("reproduce_quick_s",)),
     ("bench.bench_analyze:run", ("analyze_mb_per_s", "analyze_peak_rss_mb")),

@@ -7,7 +7,9 @@ States (docs/safety.md)::
 
 The output thread streams drive blocks to ``backend.ao`` no more than ``lead_blocks`` ahead
 of what the input has read back (what the device has played), so that an abort can bring
-the drive to zero within ``ramp_down_max_s`` of being requested. The excitation carries
+the drive to zero within ``ramp_down_max_s`` of being requested; it synthesises the next block
+while it waits for that block's slot (a slow block of the drive source then eats less of the
+lead), and applies the level and any abort ramp only once the slot is free. The excitation carries
 the session's fade-in/out; every other level change (:meth:`SessionRunner.set_level`, the
 abort) is a raised-cosine ramp of :class:`rig.safety.LevelRamp`. The input thread reads
 ``backend.ai`` block by block, runs the safety monitors (non-finite samples, over-range,
@@ -273,8 +275,11 @@ class SessionRunner:
 
     def _output_loop(self) -> None:
         pos, end, failures = 0, self.n_samples, 0
+        ahead = None  # (pos, z0, volts): the next block, synthesised while waiting for its slot
         try:
             while pos < end:
+                if ahead is None and not self.aborting:  # off the critical path: the drive source's
+                    ahead = (pos, *self.excitation.block(pos, min(self.block, end - pos)))  # bursts overlap the wait
                 with self._progress:
                     while (pos - self.acquired >= self.lead_samples and not self.aborting
                            and not self._input_done):
@@ -287,7 +292,11 @@ class SessionRunner:
                     if pos >= end:
                         break
                 n = min(self.block, end - pos)
-                z0, volts = self.excitation.block(pos, n)
+                if ahead is not None and ahead[0] == pos and len(ahead[2]) == n:
+                    _, z0, volts = ahead
+                else:  # the abort ramp shortened the block: synthesise it as it is now
+                    z0, volts = self.excitation.block(pos, n)
+                ahead = None
                 with self._level_lock:
                     volts = volts * self.level.factor(np.arange(pos, pos + n))[:, None]
                 if self._ramp_end is not None and pos + n >= self._ramp_end:

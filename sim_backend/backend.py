@@ -120,6 +120,7 @@ class SimRig:
         self.ranges = np.array([c.range_v for c in spec.ai_channels])
         self.rng = np.random.default_rng([spec.seed, 7919])
         self.fifo: deque[np.ndarray] = deque()
+        self._warmed: set[int] = set()  # block sizes the plant has been warmed for (push)
         self.fifo_samples = 0
         self.consumed = 0
         self.cond = threading.Condition()
@@ -178,6 +179,10 @@ class SimRig:
             if self.lost:
                 raise DeviceLostError("simulated rig: device lost (USB disconnected)")
             self._check_dry()
+            if len(volts) not in self._warmed:  # the twin's piece matrices for this block size, once
+                self._warmed.add(len(volts))
+                if hasattr(self.plant, "warm"):
+                    self.plant.warm(len(volts))
             self.fifo.append(volts.copy())
             self.fifo_samples += len(volts)
             self.cond.notify_all()

@@ -69,6 +69,15 @@ class TwinPlant:
             self._cache = {n: got} if len(self._cache) > 4 else {**self._cache, n: got}
         return got
 
+    def warm(self, n_samples: int) -> None:
+        """Build the piece matrices a block of ``n_samples`` will need, ahead of the first block
+        (the simulated card calls it with the first written block, before its clock starts, so a
+        real-time session's first input blocks are not late)."""
+        if self.scale == 0:
+            return
+        for i in range(0, int(n_samples), self.MAX_PIECE):
+            self._matrices(min(self.MAX_PIECE, int(n_samples) - i))
+
     def step_block(self, volts: np.ndarray) -> np.ndarray:
         """``volts`` (n, 2) -> sensor outputs (n, p)."""
         volts = np.asarray(volts, dtype=float)
