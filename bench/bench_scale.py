@@ -90,6 +90,8 @@ def session_at_scale(duration_s: float, out: Path, gui: bool = True, control: bo
     proc = psutil.Process()
     mon = threading.Thread(target=monitor, daemon=True)
     mon.start()
+    main_tid = threading.main_thread().native_id
+    threads0 = {t.id: t.user_time + t.system_time for t in proc.threads()}
     cpu0, t0 = proc.cpu_times(), time.perf_counter()
     if gui:
         result = _run_with_gui(prepared, hook)
@@ -99,6 +101,8 @@ def session_at_scale(duration_s: float, out: Path, gui: bool = True, control: bo
         result = run_prepared(prepared, runner_hook=hook)
     wall = time.perf_counter() - t0
     cpu1 = proc.cpu_times()
+    main_cpu_s = next((t.user_time + t.system_time - threads0.get(t.id, 0.0) for t in proc.threads()
+                       if t.id == main_tid), float("nan"))  # the Qt main thread: the live view
     state["stop"].set()
     mon.join(1.0)
     runner = state["runner"]
@@ -126,7 +130,7 @@ def session_at_scale(duration_s: float, out: Path, gui: bool = True, control: bo
             "recorder_dropped_writes": result.recorder.dropped_writes if result.recorder else None,
             "bus_dropped": prepared.live_bus.dropped, "max_queue": state["max_queue"],
             "queue_capacity": runner._rec_q.maxsize if runner else None, "max_bus": state["max_bus"],
-            "flushes": result.recorder.n_flushes if result.recorder else None, "wall_s": wall, "cpu_s": cpu_s,
+            "flushes": getattr(result.recorder, "n_flushes", None), "wall_s": wall, "cpu_s": cpu_s, "main_cpu_s": main_cpu_s,
             "stages": times.per_block_ms(n_blocks), "machinery_cpu_s": times.machinery_cpu_s(),
             "n_blocks": n_blocks, "file_mb": out.stat().st_size / 1e6, "controlled": hasattr(prepared.excitation, "plan")}
 
@@ -172,7 +176,8 @@ def run(quick: bool = False) -> list[dict]:
              f"{res['expected']} samples recorded; recorder queue max {res['max_queue']}/{res['queue_capacity']}, "
              f"live bus max {res['max_bus']} (dropped {res['bus_dropped']} display blocks); session machinery "
              f"{machinery_ms:.2f} ms CPU per {1e3 * cfg.session.block_size / fs:g} ms block; process CPU "
-             f"{100 * res['cpu_s'] / res['wall_s']:.0f} % of one core; load {load0:.1f} -> {load1:.1f}")
+             f"{100 * res['cpu_s'] / res['wall_s']:.0f} % of one core (the live view's main thread "
+             f"{100 * res['main_cpu_s'] / res['wall_s']:.0f} %); load {load0:.1f} -> {load1:.1f}")
     if quick:
         notes += "; --quick: 60 s instead of 600 s"
     lost = int(res["lost"])
@@ -187,6 +192,7 @@ def run(quick: bool = False) -> list[dict]:
                    live_bus_dropped_blocks=res["bus_dropped"], max_queue_depth=res["max_queue"],
                    queue_capacity=res["queue_capacity"], max_live_bus_depth=res["max_bus"],
                    recorder_flushes=res["flushes"], wall_s=res["wall_s"], process_cpu_s=res["cpu_s"],
-                   cpu_share_of_one_core=res["cpu_s"] / res["wall_s"], machinery_cpu_ms_per_block=machinery_ms,
+                   cpu_share_of_one_core=res["cpu_s"] / res["wall_s"],
+                   main_thread_cpu_share=res["main_cpu_s"] / res["wall_s"], machinery_cpu_ms_per_block=machinery_ms,
                    stages_per_block=stages, file_mb=res["file_mb"], controlled=res["controlled"],
                    load_average_start=load0, load_average_end=load1)]

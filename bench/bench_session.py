@@ -14,7 +14,7 @@ size, one thread, no file, BLAS on one thread as in a session); the ratio sessio
 the share of the bare simulation speed the whole session keeps. Until issue 20 the baseline was
 the overlay model's linear :class:`sim_backend.plant.ZohPlant` (not what the default rig runs); its
 figure is still reported (``details.bare_model_zoh_rtf``).
-One untimed 2 s session first loads the modules (start-up is ``run_default_wall_s``'s figure).
+One untimed 5 s session first loads the modules (start-up is ``run_default_wall_s``'s figure).
 Details: the session's process CPU seconds, the recorder's flushes, and per-block CPU of each
 stage (:mod:`bench.stage_timing`) in a further, instrumented session.
 Full mode also times the CLI (``python -m rig run --no-plot``) in a subprocess,
@@ -100,14 +100,14 @@ def session_once(duration_s: float, out: Path, times=None) -> dict:
     return {"wall_s": wall, "prepare_s": t_prepared - t0, "status": result.status, "abort_reason": result.abort_reason,
             "n_samples": result.n_samples, "rig_s": result.n_samples / cfg.session.sample_rate_hz,
             "bus_blocks_drained": drained[0], "bus_blocks_dropped": prepared.live_bus.dropped,
-            "file_mb": out.stat().st_size / 1e6, "cfg": cfg, "flushes": result.recorder.n_flushes,
+            "file_mb": out.stat().st_size / 1e6, "cfg": cfg, "flushes": getattr(result.recorder, "n_flushes", None),
             "cpu_s": (cpu1.user - cpu0.user) + (cpu1.system - cpu0.system)}
 
 
 def run(quick: bool = False) -> list[dict]:
     duration_s, repeats = (20.0, 1) if quick else (120.0, 2)
     with tempfile.TemporaryDirectory(prefix="bench-session-") as tmp:
-        session_once(2.0, Path(tmp) / "warm.h5")  # loads the modules: not part of the figure
+        session_once(5.0, Path(tmp) / "warm.h5")  # loads the modules: not part of the figure
         best = None
         for i in range(repeats):
             res = session_once(duration_s, Path(tmp) / f"s{i}.h5")

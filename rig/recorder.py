@@ -278,6 +278,7 @@ class SessionRecorder:
         waiting = self._waiting_rows.get(ds.name, 0)
         if waiting and ds.chunks and waiting + len(data) > ds.chunks[0]:
             self.flush()  # at most one chunk of rows beyond what is on disk (a failed write loses no more)
+            waiting = 0
         try:
             if end > ds.shape[0]:
                 ds.resize(end, axis=0)

@@ -103,22 +103,22 @@ class StuckDetector:
         self._moved = np.zeros(len(names), dtype=bool)
 
     def update(self, volts: np.ndarray, armed: bool) -> list[tuple[str, str]]:
+        """One block ``volts`` (n, n_ch); all channels at once (a few array operations per block)."""
         volts = np.asarray(volts, dtype=float)
-        found = []
-        for i in range(volts.shape[1]):
-            col = volts[:, i]
-            const = bool(np.all(col == col[0]))
-            self._moved[i] |= (not const) or (not np.isnan(self._value[i]) and col[0] != self._value[i])
-            if const and col[0] == self._value[i]:
-                self._since[i] += len(col)
-            elif const:
-                self._value[i], self._since[i] = col[0], len(col)
-            else:
-                self._value[i], self._since[i] = col[-1], int(np.argmax(col[::-1] != col[-1]))
-            if armed and self._moved[i] and self._since[i] >= self.window:
-                found.append(("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for "
-                                        f"{self._since[i]} samples"))
-        return found
+        if volts.shape[0] == 0:
+            return []
+        first, last = volts[0], volts[-1]
+        const = np.all(volts == first, axis=0)  # the whole block at one value
+        same = const & (first == self._value)  # ... and the value it was stuck at before
+        self._moved |= ~const | (~np.isnan(self._value) & (first != self._value))
+        # unchanged since: the block and before / the block / the run of equal samples at its end
+        self._since = np.where(same, self._since + len(volts),
+                               np.where(const, len(volts), np.argmax(volts[::-1] != last, axis=0)))
+        self._value = np.where(same, self._value, np.where(const, first, last))
+        if not armed:
+            return []
+        return [("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for {self._since[i]} samples")
+                for i in np.flatnonzero(self._moved & (self._since >= self.window))]
 
 
 class LevelRamp:
