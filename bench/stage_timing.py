@@ -39,6 +39,7 @@ class StageTimes:
         self.calls: dict[str, int] = defaultdict(int)
         self.cpu_s: dict[str, float] = defaultdict(float)
         self.wall_s: dict[str, float] = defaultdict(float)
+        self.max_wall_s: dict[str, float] = defaultdict(float)  # the slowest single call
 
     def wrap(self, name: str, fn):
         def timed(*args, **kwargs):
@@ -51,13 +52,16 @@ class StageTimes:
                     self.calls[name] += 1
                     self.cpu_s[name] += c1 - c0
                     self.wall_s[name] += w1 - w0
+                    self.max_wall_s[name] = max(self.max_wall_s[name], w1 - w0)
         return timed
 
     def per_block_ms(self, n_blocks: int) -> dict[str, dict]:
-        """{stage: {"calls", "cpu_ms_per_block", "wall_ms_per_block"}} over ``n_blocks`` blocks."""
+        """{stage: {"calls", "cpu_ms_per_block", "wall_ms_per_block", "max_wall_ms"}} over ``n_blocks``
+        blocks (``max_wall_ms``: the slowest single call)."""
         n = max(1, int(n_blocks))
         return {k: {"calls": self.calls[k], "cpu_ms_per_block": round(1e3 * self.cpu_s[k] / n, 4),
-                    "wall_ms_per_block": round(1e3 * self.wall_s[k] / n, 4)} for k in self.calls}
+                    "wall_ms_per_block": round(1e3 * self.wall_s[k] / n, 4),
+                    "max_wall_ms": round(1e3 * self.max_wall_s[k], 3)} for k in self.calls}
 
     def machinery_cpu_s(self) -> float:
         return sum(self.cpu_s[k] for k in MACHINERY if k in self.cpu_s)
