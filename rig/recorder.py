@@ -3,8 +3,9 @@
 Crash safety follows the SWMR recipe: the file is created in the oldest format SWMR
 allows (:data:`LIBVER`, HDF5 1.10, so that HDF5 1.10/1.12/1.14 tools, MATLAB and HDFView
 read it), every dataset, dimension scale and attribute is created, SWMR is switched on,
-then every block is written by resize + write (every chunk carries a Fletcher-32
-checksum, so corrupt data is detected on reading) and the file is flushed on a wall-clock basis:
+then the blocks are written by resize + write (every chunk carries a Fletcher-32
+checksum, so corrupt data is detected on reading): they are queued in memory and written, one
+resize + write per dataset, and the file flushed, on a wall-clock basis:
 after a data write once ``flush_interval_s`` (:data:`FLUSH_INTERVAL_S`, 0.5 s) has passed since
 the last flush or :data:`UNFLUSHED_MAX_BYTES` are waiting (so the disk reserve below still covers
 what one flush puts on disk), before a dataset would hold more than one chunk of rows beyond what
@@ -134,7 +135,10 @@ class SessionRecorder:
         self.n_flushes = 0  # flushes of the file after data writes or events (for the benchmarks)
         self._last_flush = time.monotonic()
         self._unflushed_bytes = 0
-        self._waiting_rows: dict[str, int] = {}  # rows written since the last flush, per dataset
+        self._waiting_rows: dict[str, int] = {}  # rows queued since the last flush, per dataset
+        self._pending: dict[str, tuple] = {}  # dataset name -> (dataset, first row, [arrays]) not yet written
+        self._length: dict[str, int] = {}  # rows of each time series, queued ones included
+        self._stored: dict[str, int] = {}  # rows each dataset has in the file (its shape)
         self.reserve_bytes = max(0, int(reserve_bytes))
         self.reserve_path = self.path.with_name(self.path.name + ".reserve")
         self.io_hook = io_hook
@@ -274,19 +278,48 @@ class SessionRecorder:
         return headroom_bytes(self.path)
 
     def _append(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
-        end = start + len(data)
+        """Queue rows ``start..`` of a time series; written to the file (one resize + write per
+        dataset) by the next :meth:`flush`, which comes before the queue holds more than one chunk."""
         waiting = self._waiting_rows.get(ds.name, 0)
+        pending = self._pending.get(ds.name)
+        if pending is not None and start != pending[1] + waiting:  # not contiguous: write the queue out
+            self._write_out(ds.name)
         if waiting and ds.chunks and waiting + len(data) > ds.chunks[0]:
             self.flush()  # at most one chunk of rows beyond what is on disk (a failed write loses no more)
             waiting = 0
+        pending = self._pending.setdefault(ds.name, (ds, int(start), []))
+        pending[2].append(np.asarray(data))
+        self._length[ds.name] = max(self._length.get(ds.name, 0), int(start) + len(data))
+        self._unflushed_bytes += int(np.size(data)) * ds.dtype.itemsize
+        self._waiting_rows[ds.name] = self._waiting_rows.get(ds.name, 0) + len(data)
+
+    def _write_out(self, name: str | None = None) -> None:
+        """Write the queued rows of one dataset (all: ``None``) to the file: resize + write."""
+        for key in ([name] if name is not None else list(self._pending)):
+            ds, start, parts = self._pending.pop(key)
+            self._waiting_rows.pop(key, None)
+            self._put_now(ds, start, parts[0] if len(parts) == 1 else np.concatenate(parts))
+
+    def _put_now(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
+        end = start + len(data)
         try:
-            if end > ds.shape[0]:
+            if end > self._stored.get(ds.name, 0):
                 ds.resize(end, axis=0)
+                self._stored[ds.name] = end
             ds[start:end] = data
         except Exception as exc:  # noqa: BLE001 - libhdf5 raises RuntimeError/OSError/ValueError on a failed write
             self._fail(exc)
-        self._unflushed_bytes += int(np.size(data)) * ds.dtype.itemsize
-        self._waiting_rows[ds.name] = waiting + len(data)
+
+    def n_rows(self) -> int:
+        """Samples in both /ai and /ao (what the session recorded), the queued rows written out
+        first (0 after a failed write)."""
+        if self.poisoned:
+            return 0
+        try:
+            self._write_out()
+        except RecorderError:
+            return 0
+        return int(min(self.ai.shape[0], self.ao.shape[0]))
 
     def _fail(self, exc: Exception) -> None:
         self.poisoned = True
@@ -295,12 +328,14 @@ class SessionRecorder:
         raise RecorderError(f"{self.path}: write failed: {_hdf5_cause(exc)}") from None
 
     def flush(self, force: bool = True) -> None:
-        """Flush the file (every dataset's data and metadata) to the OS; ``force=False``: only if
-        ``flush_interval_s`` has passed since the last flush."""
+        """Write the queued rows out and flush the file (every dataset's data and metadata) to the
+        OS; ``force=False``: only if ``flush_interval_s`` has passed since the last flush (or
+        :data:`UNFLUSHED_MAX_BYTES` are queued)."""
         now = time.monotonic()
         if (not force and now - self._last_flush < self.flush_interval_s
                 and self._unflushed_bytes < UNFLUSHED_MAX_BYTES):
             return
+        self._write_out()
         try:
             self.f.flush()
         except Exception as exc:  # noqa: BLE001 - a deferred write may fail here (disk full, ...)
@@ -322,8 +357,8 @@ class SessionRecorder:
             for ds, data in pairs:
                 self._append(ds, start, data)
             end = start + len(pairs[0][1])
-            if end > self.time.shape[0]:
-                t0 = self.time.shape[0]
+            t0 = self._length.get(self.time.name, 0)
+            if end > t0:
                 self._append(self.time, t0, np.arange(t0, end) / self.fs)
             self.flush(force=False)
         crossed = crossed or self._pending_full
@@ -350,17 +385,20 @@ class SessionRecorder:
             except DiskFullError as exc:
                 self._pending_full = exc  # raised by the next data write (the session aborts)
         k = self.events.shape[0]
-        self._append(self.events, k, rec)
-        self._append(self.event_index, k, np.array([k]))
+        self._put_now(self.events, k, rec)
+        self._put_now(self.event_index, k, np.array([k]))
         self.flush()  # events are rare and tell why a session ended: on disk at once
 
     def truncate(self, n_samples: int) -> None:
         """Shorten /ai, /ao, /excitation and /time to at most ``n_samples``."""
         if self.poisoned:
             return
+        self.flush()
         for ds in (self.ai, self.ao, self.exc, self.time):
             if ds.shape[0] > n_samples:
                 ds.resize(n_samples, axis=0)
+            self._stored[ds.name] = min(self._stored.get(ds.name, 0), int(n_samples))
+            self._length[ds.name] = min(self._length.get(ds.name, 0), int(n_samples))
         self.flush()
 
     def close(self, status: str, abort_reason: str = "", extra_attrs: dict | None = None) -> None:
@@ -375,6 +413,7 @@ class SessionRecorder:
         self._release_reserve()  # its space is for the final status
         if not self.poisoned:
             try:
+                self._write_out()
                 self.f.flush()
                 self.f.close()
                 with h5py.File(self.path, "r+", libver=LIBVER) as f:

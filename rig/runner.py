@@ -169,9 +169,7 @@ def _close_recorder(backend, recorder, result) -> None:
         timing = backend.ao.timing_report() if hasattr(backend.ao, "timing_report") else {}
     except Exception:  # noqa: BLE001 - a lost device may not report
         pass
-    n_rec = 0
-    if not recorder.poisoned:
-        n_rec = int(min(recorder.ai.shape[0], recorder.ao.shape[0]))
+    n_rec = recorder.n_rows()
     recorder.close(status, reason, {"n_samples_recorded": n_rec,
                                     "closed_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                                     "output_timing_json": timing or {}})
