@@ -15,7 +15,8 @@ the share of the bare simulation speed the whole session keeps. Until issue 20 t
 the overlay model's linear :class:`sim_backend.plant.ZohPlant` (not what the default rig runs); its
 figure is still reported (``details.bare_model_zoh_rtf``).
 One untimed 5 s session first loads the modules (start-up is ``run_default_wall_s``'s figure).
-Details: the session's process CPU seconds, the recorder's flushes, and per-block CPU of each
+Details: the session's process CPU seconds and their ratio to the bare simulation's (``cpu_ratio``, less
+sensitive to the machine's load than the wall-clock ratio), the recorder's flushes, and per-block CPU of each
 stage (:mod:`bench.stage_timing`) in a further, instrumented session.
 Full mode also times the CLI (``python -m rig run --no-plot``) in a subprocess,
 start-up included, for context.
@@ -35,9 +36,9 @@ FIGURE = "rig run end to end on the simulated rig (excitation, twin, recording, 
 TARGET = 50.0
 
 
-def _bare_sim_s(cfg, plant_kind: str = "backend") -> float:
+def _bare_sim_s(cfg, plant_kind: str = "backend", cpu: list | None = None) -> float:
     """Wall seconds for the excitation + plant alone over the session's samples (BLAS on one
-    thread). ``plant_kind``: "backend" (the simulated rig's own plant) or "model-zoh" (the overlay
+    thread; ``cpu``: the process CPU seconds are appended to it). ``plant_kind``: "backend" (the simulated rig's own plant) or "model-zoh" (the overlay
     model's linear ZohPlant, the baseline before issue 20)."""
     from rig.blas import one_blas_thread
     from rig.setup import backend_spec, excitation_spec, newton_per_volt, scale_model
@@ -55,10 +56,12 @@ def _bare_sim_s(cfg, plant_kind: str = "backend") -> float:
                          1.0 / cfg.session.sample_rate_hz)
     block = cfg.session.block_size
     with one_blas_thread():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for start in range(0, cfg.n_samples, block):
             _, volts = excitation.block(start, min(block, cfg.n_samples - start))
             plant.step_block(volts)
+        if cpu is not None:
+            cpu.append(time.process_time() - c0)
         return time.perf_counter() - t0
 
 
@@ -115,7 +118,8 @@ def run(quick: bool = False) -> list[dict]:
                 raise RuntimeError(f"session aborted: {res['abort_reason']}")
             if best is None or res["wall_s"] < best["wall_s"]:
                 best = res
-        bare_s = min(_bare_sim_s(best["cfg"]) for _ in range(repeats))
+        bare_cpu: list[float] = []
+        bare_s = min(_bare_sim_s(best["cfg"], cpu=bare_cpu) for _ in range(repeats))
         bare_model_s = _bare_sim_s(best["cfg"], "model-zoh")
         from bench.stage_timing import StageTimes
 
@@ -135,7 +139,8 @@ def run(quick: bool = False) -> list[dict]:
     extra = {"duration_s": duration_s, "wall_s": best["wall_s"], "prepare_s": best["prepare_s"],
              "file_mb": best["file_mb"],
              "bus_blocks_drained": best["bus_blocks_drained"], "bus_blocks_dropped": best["bus_blocks_dropped"],
-             "session_cpu_s": best["cpu_s"], "recorder_flushes": best["flushes"], "bare_sim_s": bare_s,
+             "session_cpu_s": best["cpu_s"], "bare_sim_cpu_s": min(bare_cpu),
+             "cpu_ratio": min(bare_cpu) / best["cpu_s"], "recorder_flushes": best["flushes"], "bare_sim_s": bare_s,
              "bare_model_zoh_rtf": best["rig_s"] / bare_model_s,
              "ratio_to_model_zoh_baseline": (best["rig_s"] / best["wall_s"]) / (best["rig_s"] / bare_model_s),
              "stages_per_block": times.per_block_ms(n_blocks),
@@ -145,7 +150,8 @@ def run(quick: bool = False) -> list[dict]:
         notes += f"; CLI subprocess (start-up included): {cli['wall_s']:.2f} s wall, {duration_s / cli['wall_s']:.0f}x"
     if quick:
         notes += "; --quick: 20 s session"
-    notes += (f"; session CPU {best['cpu_s']:.2f} s; machinery {extra['machinery_cpu_ms_per_block']:.2f} ms CPU per "
+    notes += (f"; CPU seconds: session {best['cpu_s']:.2f}, bare {min(bare_cpu):.2f} (ratio "
+              f"{extra['cpu_ratio']:.2f}, less sensitive to the machine's load); machinery {extra['machinery_cpu_ms_per_block']:.2f} ms CPU per "
               f"block; {best['flushes']} flushes; vs the overlay model's ZohPlant baseline (before issue 20) "
               f"{extra['ratio_to_model_zoh_baseline']:.2f}")
     return [record(KEY, FIGURE, rtf, "rig s / wall s", "excitation + the backend's twin plant alone (same samples, one thread)",
