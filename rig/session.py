@@ -7,7 +7,9 @@ States (docs/safety.md)::
 
 The output thread streams drive blocks to ``backend.ao`` no more than ``lead_blocks`` ahead
 of what the input has read back (what the device has played), so that an abort can bring
-the drive to zero within ``ramp_down_max_s`` of being requested. The excitation carries
+the drive to zero within ``ramp_down_max_s`` of being requested; it synthesises the next block
+while it waits for that block's slot (a slow block of the drive source then eats less of the
+lead), and applies the level and any abort ramp only once the slot is free. The excitation carries
 the session's fade-in/out; every other level change (:meth:`SessionRunner.set_level`, the
 abort) is a raised-cosine ramp of :class:`rig.safety.LevelRamp`. The input thread reads
 ``backend.ai`` block by block, runs the safety monitors (non-finite samples, over-range,
@@ -35,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drivers.interfaces import Backend, DaqError, DeviceLostError, InputOverrunError
+from rig.blas import one_blas_thread
 from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
 from rig.health import HealthMonitor
 from drivers.registry import is_simulated
@@ -272,8 +275,11 @@ class SessionRunner:
 
     def _output_loop(self) -> None:
         pos, end, failures = 0, self.n_samples, 0
+        ahead = None  # (pos, z0, volts): the next block, synthesised while waiting for its slot
         try:
             while pos < end:
+                if ahead is None and not self.aborting:  # off the critical path: the drive source's
+                    ahead = (pos, *self.excitation.block(pos, min(self.block, end - pos)))  # bursts overlap the wait
                 with self._progress:
                     while (pos - self.acquired >= self.lead_samples and not self.aborting
                            and not self._input_done):
@@ -286,7 +292,11 @@ class SessionRunner:
                     if pos >= end:
                         break
                 n = min(self.block, end - pos)
-                z0, volts = self.excitation.block(pos, n)
+                if ahead is not None and ahead[0] == pos and len(ahead[2]) == n:
+                    _, z0, volts = ahead
+                else:  # the abort ramp shortened the block: synthesise it as it is now
+                    z0, volts = self.excitation.block(pos, n)
+                ahead = None
                 with self._level_lock:
                     volts = volts * self.level.factor(np.arange(pos, pos + n))[:, None]
                 if self._ramp_end is not None and pos + n >= self._ramp_end:
@@ -457,6 +467,12 @@ class SessionRunner:
 
     # -- main ----------------------------------------------------------------------------------
     def run(self, install_signal_handlers: bool = True) -> SessionResult:
+        """Run the session to its end (see the module docstring); BLAS on one thread meanwhile
+        (:mod:`rig.blas`: small blocks, several threads)."""
+        with one_blas_thread():
+            return self._run(install_signal_handlers)
+
+    def _run(self, install_signal_handlers: bool) -> SessionResult:
         t_wall = time.monotonic()
         previous = {}
         if install_signal_handlers and threading.current_thread() is threading.main_thread():
