@@ -11,7 +11,11 @@ elapsed and remaining time, samples, dropped display frames, over-range flags, f
 
 A ``QTimer`` calls :meth:`LiveWindow.refresh` at ``refresh_hz``: it drains the source
 (never blocking the session's threads), feeds :class:`rig.gui.view_state.ViewState` and
-redraws. ``refresh_times_s`` keeps how long each refresh took.
+redraws. ``refresh_times_s`` keeps how long each refresh took. The interval stretches (up to
+1 s) when the window's own thread uses more than :data:`MAX_GUI_CPU_SHARE` of a core between
+ticks, drawing and painting included (:func:`refresh_interval_ms`): a busy view (16 channels at
+10 kHz) then refreshes less often instead of holding the interpreter lock the session's
+threads need to keep the drive and the recorder on time.
 """
 from __future__ import annotations
 
@@ -30,6 +34,16 @@ from rig.labels import psd_label
 
 F_MIN_HZ, F_MAX_HZ = 0.5, 200.0
 TRACE_POINTS = 1500
+MAX_GUI_CPU_SHARE = 0.3   # of one core, the window's thread (feeding, drawing, painting)
+MAX_REFRESH_INTERVAL_MS = 1000
+
+
+def refresh_interval_ms(base_ms: int, cpu_s_per_tick: float, max_share: float = MAX_GUI_CPU_SHARE,
+                        max_ms: int = MAX_REFRESH_INTERVAL_MS) -> int:
+    """Timer interval (ms) that keeps ``cpu_s_per_tick`` (CPU seconds the window's thread spent
+    per tick) within ``max_share`` of one core: ``cpu / max_share``, never below ``base_ms`` (the
+    asked refresh rate) nor above ``max_ms``."""
+    return int(min(max_ms, max(base_ms, round(1000.0 * cpu_s_per_tick / max_share))))
 
 
 def _fmt_time(s: float) -> str:
@@ -75,7 +89,10 @@ class LiveWindow(QtWidgets.QMainWindow):
         self._build_status()
         self.timer = QtCore.QTimer(self)
         self.timer.setTimerType(QtCore.Qt.PreciseTimer)
-        self.timer.setInterval(max(1, int(round(1000.0 / refresh_hz))))
+        self.base_interval_ms = max(1, int(round(1000.0 / refresh_hz)))
+        self._tick_cpu_s: float | None = None   # the thread's CPU clock at the last tick
+        self._cpu_per_tick_s = 0.0             # smoothed CPU seconds per tick
+        self.timer.setInterval(self.base_interval_ms)
         self.timer.timeout.connect(self.refresh)
         self.timer.start()
         self._update_buttons()
@@ -241,6 +258,7 @@ class LiveWindow(QtWidgets.QMainWindow):
     def refresh(self) -> None:
         """Drain the source, feed the view state, redraw; timed into ``refresh_times_s``."""
         t0 = time.perf_counter()
+        self._adapt_interval()
         for start, volts in self.source.poll():
             self.state.feed(start, volts)
         self._draw_traces()
@@ -251,6 +269,16 @@ class LiveWindow(QtWidgets.QMainWindow):
         self._update_buttons()
         self.refresh_times_s.append(time.perf_counter() - t0)
         self.refresh_stamps.append(t0)
+
+    def _adapt_interval(self) -> None:
+        """Stretch or restore the timer interval from this thread's CPU time since the last tick."""
+        cpu = time.thread_time()
+        if self._tick_cpu_s is not None:
+            self._cpu_per_tick_s = 0.7 * self._cpu_per_tick_s + 0.3 * (cpu - self._tick_cpu_s)
+            interval = refresh_interval_ms(self.base_interval_ms, self._cpu_per_tick_s)
+            if interval != self.timer.interval():
+                self.timer.setInterval(interval)
+        self._tick_cpu_s = cpu
 
     def _redraw_all(self) -> None:
         self._draw_traces()
@@ -331,7 +359,9 @@ class LiveWindow(QtWidgets.QMainWindow):
         L["time"].setText(f"elapsed {_fmt_time(n / meta.fs_hz)}  remaining "
                           f"{_fmt_time((meta.n_planned - n) / meta.fs_hz)}")
         L["samples"].setText(f"samples {n} / {meta.n_planned}")
-        L["dropped"].setText(f"dropped display frames {src.dropped_blocks + st.gaps}")
+        slow = self.timer.interval() > self.base_interval_ms
+        L["dropped"].setText(f"dropped display frames {src.dropped_blocks + st.gaps}"
+                             + (f"  (display {1000.0 / self.timer.interval():.1f} Hz: busy)" if slow else ""))
         flags = ", ".join(st.over_range) if st.over_range else "none"
         L["over-range"].setText(f"over-range: {flags}")
         L["over-range"].setStyleSheet("color: #c62828; font-weight: bold" if st.over_range else "")

@@ -206,3 +206,44 @@ def test_averaging_controls_and_channel_selection_on_a_replayed_file(qtbot, defa
     finally:
         win.close()
         source.close()  # HDF5 shares open files per process: leave no handle behind
+
+
+def test_refresh_interval_keeps_the_window_thread_within_its_share():
+    from rig.gui.window import MAX_GUI_CPU_SHARE, refresh_interval_ms
+
+    assert refresh_interval_ms(83, 0.005) == 83                      # light: the asked rate
+    assert refresh_interval_ms(83, 0.06) == round(60 / MAX_GUI_CPU_SHARE)   # 60 ms of CPU per tick: 200 ms
+    assert refresh_interval_ms(83, 5.0) == 1000                      # never slower than once a second
+
+
+def test_a_busy_window_thread_stretches_the_refresh_and_recovers(qtbot, default_session_file):
+    """CPU burnt on the window's thread between ticks (as drawing 16 channels at 10 kHz does)
+    stretches the timer interval beyond the asked rate; once the thread is idle again the
+    interval comes back to it."""
+    import time
+
+    from rig.gui.sources import FileSource
+
+    def burn(cpu_s):
+        t0 = time.thread_time()
+        while time.thread_time() - t0 < cpu_s:
+            sum(range(1000))
+
+    source = FileSource(default_session_file, speed=0)
+    try:
+        win = LiveWindow(SessionMeta.from_file(source.sf), source, refresh_hz=12.0)
+        qtbot.addWidget(win)
+        win.timer.stop()  # ticks driven by hand, so that only the burnt CPU differs
+        base = win.base_interval_ms
+        assert win.timer.interval() == base
+        for _ in range(6):
+            burn(0.1)
+            win.refresh()
+        busy = win.timer.interval()
+        assert busy > 2 * base and busy <= 1000, busy
+        assert "busy" in win.status_labels["dropped"].text()
+        for _ in range(40):
+            win.refresh()
+        assert win.timer.interval() < busy and win.timer.interval() <= 2 * base
+    finally:
+        source.close()
