@@ -13,6 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from signal_endings import SESSION
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -30,14 +31,7 @@ def run_rig(*args, timeout=300) -> subprocess.CompletedProcess:
 resource = pytest.importorskip("resource")
 
 FS = 2000.0
-SHORT_SESSION = """
-[session]
-duration_s = 30.0
-sample_rate_hz = 2000.0
-block_size = 200
-seed = 4
-ramp_s = 0.5
-"""
+SHORT_SESSION = SESSION  # 30 s at 2 kHz (tests/signal_endings.py): a signal finds it running
 
 
 def start_rig(tmp_path, *extra, preexec_fn=None):
