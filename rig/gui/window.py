@@ -200,7 +200,7 @@ class LiveWindow(QtWidgets.QMainWindow):
     def _build_status(self) -> None:
         bar = self.statusBar()
         self.status_labels = {}
-        for key in ("state", "time", "samples", "dropped", "over-range", "sensors", "file"):
+        for key in ("state", "time", "samples", "dropped", "display", "over-range", "sensors", "file"):
             lab = QtWidgets.QLabel()
             lab.setContentsMargins(6, 0, 6, 0)
             bar.addWidget(lab)
@@ -359,9 +359,9 @@ class LiveWindow(QtWidgets.QMainWindow):
         L["time"].setText(f"elapsed {_fmt_time(n / meta.fs_hz)}  remaining "
                           f"{_fmt_time((meta.n_planned - n) / meta.fs_hz)}")
         L["samples"].setText(f"samples {n} / {meta.n_planned}")
-        slow = self.timer.interval() > self.base_interval_ms
-        L["dropped"].setText(f"dropped display frames {src.dropped_blocks + st.gaps}"
-                             + (f"  (display {1000.0 / self.timer.interval():.1f} Hz: busy)" if slow else ""))
+        L["dropped"].setText(f"dropped display frames {src.dropped_blocks + st.gaps}")
+        slow = self.timer.interval() > self.base_interval_ms  # stretched: the window's thread is busy
+        L["display"].setText(f"display {1000.0 / self.timer.interval():.1f} Hz: busy" if slow else "")
         flags = ", ".join(st.over_range) if st.over_range else "none"
         L["over-range"].setText(f"over-range: {flags}")
         L["over-range"].setStyleSheet("color: #c62828; font-weight: bold" if st.over_range else "")

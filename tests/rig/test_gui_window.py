@@ -241,9 +241,11 @@ def test_a_busy_window_thread_stretches_the_refresh_and_recovers(qtbot, default_
             win.refresh()
         busy = win.timer.interval()
         assert busy > 2 * base and busy <= 1000, busy
-        assert "busy" in win.status_labels["dropped"].text()
+        assert win.status_labels["display"].text() == f"display {1000 / busy:.1f} Hz: busy"
         for _ in range(40):
             win.refresh()
         assert win.timer.interval() < busy and win.timer.interval() <= 2 * base
+        if win.timer.interval() == base:
+            assert win.status_labels["display"].text() == ""
     finally:
         source.close()
