@@ -335,6 +335,7 @@ class SessionRecorder:
         if (not force and now - self._last_flush < self.flush_interval_s
                 and self._unflushed_bytes < UNFLUSHED_MAX_BYTES):
             return
+        self._space_before_flush()
         self._write_out()
         try:
             self.f.flush()
@@ -344,6 +345,22 @@ class SessionRecorder:
         self._unflushed_bytes = 0
         self._waiting_rows.clear()
         self.n_flushes += 1
+
+    def _space_before_flush(self) -> None:
+        """The free space is checked when a block is queued, but the disk can fill before the
+        queue is written: check again just before, with the same threshold; crossing it frees
+        reserve room for this write and the ramp-down, and the next data write raises
+        :class:`DiskFullError` (the session aborts with "disk full")."""
+        if not self.reserve_bytes or self.poisoned or self.closed or self.dropped_writes:
+            return
+        room = headroom_bytes(self.path)
+        if room < self.reserve_bytes / 2 and not self.low_space:
+            self.low_space = True
+            self._pending_full = self._pending_full or DiskFullError(
+                f"{self.path}: disk full (less than {self.reserve_bytes / 2e6:.1f} MB left for the file): "
+                "recording stopped")
+        if self.low_space:
+            self._make_room(room)
 
     def _write(self, pairs: list, start: int) -> None:
         if self.io_hook is not None:
