@@ -249,16 +249,23 @@ class SessionRecorder:
         if not self.reserve_bytes:
             return True
         room = headroom_bytes(self.path)
-        if room < self.reserve_bytes / 2 and not self.low_space:
-            self.low_space = True
-            room = self._make_room(room)
-            raise DiskFullError(f"{self.path}: disk full (less than {self.reserve_bytes / 2e6:.1f} MB left for "
-                                f"the file): recording stopped")
+        crossed = self._low_space_crossed(room)
         room = self._make_room(room)
+        if crossed is not None:
+            raise crossed
         if room < ROOM_PER_WRITE_BYTES / 2:  # the reserve is used up too (the file-size limit, ...)
             self.dropped_writes += 1
             return False
         return True
+
+    def _low_space_crossed(self, room: float) -> DiskFullError | None:
+        """The first time ``room`` (bytes free) is below half the reserve: mark ``low_space`` and
+        return the :class:`DiskFullError` to raise; otherwise None."""
+        if room >= self.reserve_bytes / 2 or self.low_space:
+            return None
+        self.low_space = True
+        return DiskFullError(f"{self.path}: disk full (less than {self.reserve_bytes / 2e6:.1f} MB left for "
+                             f"the file): recording stopped")
 
     def _make_room(self, room: float) -> float:
         """Shrink the reserve file when less than ROOM_PER_WRITE_BYTES is free; returns the free space.
@@ -354,11 +361,7 @@ class SessionRecorder:
         if not self.reserve_bytes or self.poisoned or self.closed or self.dropped_writes:
             return
         room = headroom_bytes(self.path)
-        if room < self.reserve_bytes / 2 and not self.low_space:
-            self.low_space = True
-            self._pending_full = self._pending_full or DiskFullError(
-                f"{self.path}: disk full (less than {self.reserve_bytes / 2e6:.1f} MB left for the file): "
-                "recording stopped")
+        self._pending_full = self._pending_full or self._low_space_crossed(room)
         if self.low_space:
             self._make_room(room)
 
