@@ -144,11 +144,53 @@ def _say(text: str, stream=None) -> None:
 
 def run(args) -> int:
     from rig.config import load_config
+
+    quick = _start_quick_look(args)  # first: its imports overlap the config, the checks and the session
+    try:
+        cfg = load_config(args.rig, args.session, overrides_from_args(args),
+                          cli_flags={key: flag for key, (_attr, flag) in OVERRIDE_FLAGS.items()})
+        cfg = with_faults(cfg, getattr(args, "fault", []))
+        if quick is not None and not is_simulated(cfg.rig.backend):
+            quick.stop()  # hardware paces the session: its cores are left to the acquisition
+            quick = None
+        return _run_session(args, cfg, quick)
+    finally:
+        if quick is not None:
+            quick.stop()
+
+
+def _start_quick_look(args):
+    """The analysis process started now, beside the session, when that shortens the command
+    (:mod:`rig.quicklook`); None otherwise."""
+    from rig.quicklook import QuickLook, worth_starting
+
+    if not worth_starting(paced=bool(args.realtime or args.gui), analysis_wanted=not args.no_figures):
+        return None
+    quick = QuickLook()
+    quick.start()
+    return quick
+
+
+def _quick_look(args, out: Path, model_file, quick) -> dict:
+    """The analysis of the completed session ``out``: by the early worker when there is one
+    and it answers, else in this process (``rig analyze``'s function either way)."""
+    folder = out.with_suffix("").as_posix() + "-analysis"
+    summary = quick.analyze(out, folder, model_file=model_file) if quick is not None else None
+    if summary is not None:
+        if getattr(args, "verbose", False):
+            print(f"  quick look: analysed by the process started with the session (warm after {quick.ready_s:.2f} s, "
+                  f"answered {quick.answer_s:.2f} s after the session)")
+        return summary
+    if quick is not None and getattr(args, "verbose", False):
+        print(f"  quick look: analysed in this process ({quick.problem})")
+    from rig.analyze_session import analyze
+
+    return analyze(out, folder, model_file=model_file, probe=False)  # the file this process recorded and closed
+
+
+def _run_session(args, cfg, quick) -> int:
     from rig.runner import prepare, run_prepared
 
-    cfg = load_config(args.rig, args.session, overrides_from_args(args),
-                      cli_flags={key: flag for key, (_attr, flag) in OVERRIDE_FLAGS.items()})
-    cfg = with_faults(cfg, getattr(args, "fault", []))
     model_file = getattr(args, "model", None)
     if model_file:  # refused before anything moves; used by the live view and the quick look, not the drive
         from rig.model_file import load_model_file
@@ -222,6 +264,8 @@ def run(args) -> int:
             # and may crash trying to at exit.
             import os
 
+            if quick is not None:
+                quick.stop()  # it holds nothing yet: killed at once
             for stream in (sys.stdout, sys.stderr):
                 try:
                     stream.flush()
@@ -233,10 +277,7 @@ def run(args) -> int:
         for t, kind, detail in result.events:
             print(f"  event {t:9.3f} s  {kind}: {detail}")
     if not args.no_figures:
-        from rig.analyze_session import analyze
-
-        summary = analyze(out, out.with_suffix("").as_posix() + "-analysis", model_file=model_file,
-                          probe=False)  # the file this process has just recorded and closed
+        summary = _quick_look(args, out, model_file, quick)
         for name, cmp in summary["model_comparison"].items():
             signed = cmp.get("mean_db_error")
             bias = "" if signed is None else f", mean error {signed:+.2f} dB"
