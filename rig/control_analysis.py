@@ -20,8 +20,9 @@ import json
 import tomllib
 
 import numpy as np
-import scipy.signal
 
+from analysis.spectra import WelchParams
+from analysis.streaming_spectra import CsdAccumulator, psd_from_csd
 from control.reference import reference_psd
 from control.tolerance import band_error_db, nominal_centre
 from signals.drive import ExcitationSpec
@@ -83,19 +84,14 @@ def control_summary(sf) -> dict | None:
         return {"mode": mode, "band_hz": band, "channels": {}, "note":
                 f"too little data to judge: {max(stop - start, 0) / fs:.1f} s after the convergence point"}
     spec = _spec(sf)
+    f, measured, replicated = _judged_psds(sf, names, start, stop, nperseg, twr_ref)
     channels = {}
-    for name in names:
-        x = sf.engineering(name, start, stop)
-        f, p = scipy.signal.welch(x, fs, window="hann", nperseg=nperseg)
-        if twr_ref is not None:
-            col = names.index(name)
-            tiled = np.tile(twr_ref[:, col], int(np.ceil(len(x) / len(twr_ref))) + 1)[:len(x)]
-            _, ref = scipy.signal.welch(tiled, fs, window="hann", nperseg=nperseg)
-        else:
-            ref = reference_psd(f, spec, _drive_band(band, fs), upn)
+    for col, name in enumerate(names):
+        p = measured[:, col]
+        ref = replicated[:, col] if replicated is not None else reference_psd(f, spec, _drive_band(band, fs), upn)
         centres, err = band_error_db(f, p[:, None], ref[:, None], band)
         bandwidth = centres * (10 ** 0.05 - 10 ** -0.05)
-        sd_db = 10 / np.log(10) / np.sqrt(bandwidth * len(x) / fs)  # a Gaussian signal's band-power scatter
+        sd_db = 10 / np.log(10) / np.sqrt(bandwidth * (stop - start) / fs)  # a Gaussian signal's band-power scatter
         channels[name] = {"third_octave_centres_hz": [nominal_centre(c) for c in centres],
                           "error_db": [float(e) for e in err[:, 0]],
                           "estimate_sd_db": [float(v) for v in sd_db]}
@@ -103,6 +99,26 @@ def control_summary(sf) -> dict | None:
             channels[name]["open_loop_predicted_error_db"] = open_loop[name]
     return {"mode": mode, "band_hz": band, "channels": channels, "judged_from_s": start / fs,
             "judged_to_s": stop / fs, **extra}
+
+
+def _judged_psds(sf, names: list[str], start: int, stop: int, nperseg: int, twr_ref: np.ndarray | None):
+    """Welch PSDs (Hann, ``nperseg``, 50 % overlap, constant detrend: ``scipy.signal.welch``'s
+    defaults) of the control channels over samples ``[start, stop)``, read in chunks so memory
+    does not grow with the session: ``f`` (n_f,), measured (n_f, n_ch) and, for TWR, the
+    reference record ``twr_ref`` (n_period, n_ch) repeated over the same stretch (n_f, n_ch),
+    else None."""
+    cols = [sf.channel_index(n) for n in names]
+    m = len(cols)
+    acc = CsdAccumulator(2 * m if twr_ref is not None else m, sf.sample_rate_hz,
+                         WelchParams(nperseg=nperseg, noverlap=nperseg // 2, window="hann", detrend="constant"))
+    for first, block in sf.iter_chunks(cols, start=start, stop=stop):
+        if twr_ref is not None:  # the period record, repeated in step with the samples (sample 0 of the stretch = 0)
+            k = (np.arange(first, first + len(block)) - start) % len(twr_ref)
+            block = np.hstack([block, twr_ref[k]])
+        acc.feed(block)
+    f, S = acc.result()
+    psd = psd_from_csd(S)
+    return f, psd[:, :m], (psd[:, m:] if twr_ref is not None else None)
 
 
 def _open_loop_prediction(g, band) -> dict:

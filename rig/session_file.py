@@ -110,9 +110,11 @@ class SessionFile:
             raise SessionFileError(f"{self.path}: corrupt data in /ai ({str(exc).splitlines()[0][:120]})") from None
         return np.asarray(raw, dtype=float) / self.sensitivity[i]
 
-    def iter_chunks(self, columns: list[int] | None = None, chunk_samples: int = 1 << 17):
-        """Yield ``(start, block)`` over the recorded samples; ``block`` (n, n_cols) float64 in
-        engineering units (volts / sensitivity) of ``columns`` (default: all /ai columns).
+    def iter_chunks(self, columns: list[int] | None = None, chunk_samples: int = 1 << 17, start: int = 0,
+                    stop: int | None = None):
+        """Yield ``(first, block)`` over the recorded samples ``[start, stop)`` (default: all);
+        ``block`` (n, n_cols) float64 in engineering units (volts / sensitivity) of ``columns``
+        (default: all /ai columns), ``first`` the index of its first sample.
 
         Reads ``chunk_samples`` rows at a time (rounded to the dataset's chunking), so memory
         does not depend on the file size. A read failure raises :class:`SessionFileError`."""
@@ -123,8 +125,9 @@ class SessionFile:
             rows = max(ai.chunks[0], rows // ai.chunks[0] * ai.chunks[0])
         sens = self.sensitivity[cols]
         all_cols = cols == list(range(ai.shape[1]))
-        for start in range(0, self.n_samples, rows):
-            stop = min(start + rows, self.n_samples)
+        end = self.n_samples if stop is None else min(int(stop), self.n_samples)
+        for start in range(max(int(start), 0), end, rows):
+            stop = min(start + rows, end)
             try:
                 raw = ai[start:stop] if all_cols or len(cols) > 1 else ai[start:stop, cols[0]][:, None]
             except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage

@@ -423,3 +423,35 @@ def test_control_panel_shows_reference_lines_control_and_drive_spectra(sessions,
     panel.grab().save(str(tmp_path / "panel.png"))
     assert (tmp_path / "panel.png").stat().st_size > 10_000
     assert dataclasses.is_dataclass(plan)
+
+
+@pytest.mark.parametrize("name", ["random", "twr"])
+def test_control_error_read_in_chunks_equals_scipy_welch_of_the_whole_stretch(sessions, name):
+    """rig analyze's control error streams the judged stretch; scipy's Welch of the whole
+    stretch in memory (and, for TWR, of the reference record tiled over it) gives the same."""
+    from rig.control_analysis import control_summary
+    from rig.session_file import open_session
+
+    tmp, done = sessions
+    assert done[name][0] == 0, done[name][2]
+    sf = open_session(tmp / f"{name}.h5")
+    try:
+        c = control_summary(sf)
+        g = sf.h5["control"]
+        fs, n = sf.sample_rate_hz, int(g.attrs["frame_samples"])
+        start, stop = round(c["judged_from_s"] * fs), round(c["judged_to_s"] * fs)
+        ref_record = g["twr/reference"][()] if name == "twr" else None
+        cfg = load_config(None, EXAMPLES / f"control-{name}.toml")
+        upn = float(g.attrs.get("units_per_newton", 1.0))
+        for k, ch in enumerate(c["channels"]):
+            x = sf.engineering(ch, start, stop)
+            f, p = scipy.signal.welch(x, fs, window="hann", nperseg=n)
+            if ref_record is None:
+                ref = reference_psd(f, excitation_spec(cfg), drive_band_hz(c["band_hz"], fs), upn)
+            else:
+                tiled = np.resize(ref_record[:, k], len(x))  # the record repeated from the stretch's start
+                _, ref = scipy.signal.welch(tiled, fs, window="hann", nperseg=n)
+            _, e = band_error_db(f, p[:, None], ref[:, None], c["band_hz"])
+            np.testing.assert_allclose(c["channels"][ch]["error_db"], e[:, 0], rtol=0, atol=1e-9)
+    finally:
+        sf.close()
