@@ -44,7 +44,7 @@ ANALYSIS_STACK = ("matplotlib.pyplot", "scipy.signal")
 def worth_starting(paced: bool, analysis_wanted: bool) -> bool:
     """True when an early worker would shorten ``rig run``: an unpaced session whose analysis is
     wanted, in a process that has not imported :data:`ANALYSIS_STACK` yet."""
-    return (analysis_wanted and not paced and hasattr(subprocess, "Popen")
+    return (analysis_wanted and not paced and bool(sys.executable)
             and not all(m in sys.modules for m in ANALYSIS_STACK))
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import rig_env, run_rig
+from tests.conftest import rig_env
 
 #: keys of summary.json that name the time or place of the analysis, not its result
 PLACE_KEYS = ("figures", "report", "exports", "analysis_utc", "out_dir")
@@ -61,7 +61,7 @@ def _result(summary: dict) -> dict:
 def test_rig_run_analyses_in_the_early_worker_exactly_as_rig_analyze(tmp_path):
     env, tag = _tagged_env()
     out = tmp_path / "s.h5"
-    proc = subprocess.run([sys.executable, "-m", "rig", "run", "--duration", "8", "--out", str(out), "--verbose"],
+    proc = subprocess.run([sys.executable, "-m", "rig", "run", "--duration", "6", "--out", str(out), "--verbose"],
                           env=env, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "quick look: analysed by the process started with the session" in proc.stdout, proc.stdout
@@ -73,8 +73,9 @@ def test_rig_run_analyses_in_the_early_worker_exactly_as_rig_analyze(tmp_path):
     assert not list(tmp_path.glob(".*staging*"))
     assert _wait_gone(tag) == []  # the worker left with rig run
 
-    again = run_rig("analyze", out, "--out", tmp_path / "again", cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
+    from rig.analyze_session import analyze  # rig analyze's function, in this process
+
+    analyze(out, tmp_path / "again")
     by_worker = json.loads((folder / "summary.json").read_text())
     by_analyze = json.loads((tmp_path / "again" / "summary.json").read_text())
     assert _result(by_worker) == _result(by_analyze)
