@@ -8,8 +8,10 @@ the other. The result is the same either way.
 """
 from __future__ import annotations
 
+import mmap
 import os
 import signal
+import struct
 import sys
 import threading
 from typing import Callable
@@ -65,3 +67,35 @@ def in_two_processes(here: Callable[[], object], there: Callable[[], None], what
                 os.waitpid(pid, 0)
             except OSError:
                 pass
+
+
+class Claims:
+    """Items ``0 .. n-1`` to be shared out between this process and a child forked after this
+    object was made: :meth:`take_front` hands out the lowest item not yet taken,
+    :meth:`take_back` the highest, each item once across both processes, so the two take
+    work until they meet and the faster one simply takes more. The two counters live in an
+    anonymous shared memory page, changed under a process-shared lock."""
+
+    def __init__(self, n: int):
+        import multiprocessing
+
+        self._lock = multiprocessing.get_context("fork").Lock()
+        self._memory = mmap.mmap(-1, 8)  # int32 next front item, int32 one past the next back item
+        struct.pack_into("ii", self._memory, 0, 0, n)
+
+    def _take(self, front: bool) -> int | None:
+        with self._lock:
+            lo, hi = struct.unpack_from("ii", self._memory, 0)
+            if lo >= hi:
+                return None
+            item = lo if front else hi - 1
+            struct.pack_into("ii", self._memory, 0, lo + 1 if front else lo, hi if front else hi - 1)
+            return item
+
+    def take_front(self) -> int | None:
+        """The lowest item nobody took yet (and it is now taken), or None when all are."""
+        return self._take(True)
+
+    def take_back(self) -> int | None:
+        """The highest item nobody took yet (and it is now taken), or None when all are."""
+        return self._take(False)

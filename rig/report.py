@@ -74,14 +74,22 @@ def new_figure(layout: str):
 
 
 def dress(fig, title: str) -> None:
-    """The session metadata as super-title and the page margins (legend room on the right)."""
+    """The session metadata as super-title and the page margins (legend room on the right);
+    the log axes' minor ticks bundled (:func:`rig.minor_ticks.bundle`: the same marks, drawn
+    for a fraction of the cost). Call it when the page's data are drawn."""
+    from rig.minor_ticks import bundle
+
     fig.suptitle(title, fontsize=7.5)
     fig.subplots_adjust(left=0.1, right=getattr(fig, "rig_right_margin", 0.97), bottom=0.1, top=0.86, hspace=0.12)
+    bundle(fig)
 
 
 def blank(fig) -> None:
     """Take the data off a painted figure so that the next page can be painted on it: its lines,
     spans, texts and legends go, the axes with their ticks (costly to build) stay."""
+    from rig.minor_ticks import unbundle
+
+    unbundle(fig)
     for ax in fig.axes:
         for artist in [*ax.lines, *ax.patches, *ax.collections, *ax.texts]:
             artist.remove()
