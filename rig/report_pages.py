@@ -1,12 +1,20 @@
 """Writing the pages of one analysed session: the PNG figures and ``report.pdf``, quickly.
 
 The pages (:func:`rig.report.session_pages`) are painted one after the other on one reused
-figure per layout (:func:`rig.report.blank` between pages): the axes and their ticks, the
-renderer and its text-layout cache are built once per layout instead of once per page. The
-PNGs are drawn with Agg, the PDF pages as vectors (text kept as text): each page is drawn
-once for each file it goes to. With both asked for, a forked child writes ``report.pdf``
-while this process writes the PNGs, so on a machine with two cores the report costs about
-the time of the slower half; the output is the same as written one after the other.
+figure per layout (:class:`Painter`, :func:`rig.report.blank` between pages): the axes and
+their ticks, the renderer and its text-layout cache are built once per layout instead of once
+per page. The PNGs are drawn with Agg, the PDF pages as vectors (text kept as text): each page
+is drawn once for each file it goes to.
+
+With both asked for, a forked child writes ``report.pdf`` (the summary page, then the figure
+pages) while this process writes the PNGs from the first page on; when the child has closed
+the PDF it takes the PNGs still left from the last page backwards
+(:class:`rig.forked.Claims`), so the two halves end together whatever each costs on the
+machine of the day. The files are the same as written one after the other in one process.
+
+:func:`warm` does beforehand, before the data exist, what the first pages would otherwise
+pay: the imports, the reused figures (drawn once on sample data, then blanked), the font and
+text caches.
 """
 from __future__ import annotations
 
@@ -16,63 +24,90 @@ from rig.out_paths import safe_name
 
 PNG_DPI = 110
 
+#: figures built by :func:`warm`, by layout: the next :class:`Painter` takes them
+_WARM: dict = {}
 
-def _painted(pages, title: str):
-    """Yield (stem, figure) with each page painted on the reused figure of its layout."""
-    from rig.report import blank, dress, new_figure
 
-    figures = {}
-    try:
-        for stem, layout, paint in pages:
-            fig = figures.get(layout)
-            if fig is None:
-                fig = figures[layout] = new_figure(layout)
-            else:
-                blank(fig)
-            paint(fig)
-            dress(fig, title)
-            yield stem, fig
-    finally:
+class Painter:
+    """Paints pages (``(stem, layout, paint)`` of :func:`rig.report.session_pages`) on one
+    reused figure per layout; the figures :func:`warm` built are taken first."""
+
+    def __init__(self, title: str):
+        self.title = title
+        self.figures: dict = {}
+
+    def paint(self, page):
+        """The figure of ``page``'s layout with ``page`` painted and dressed on it."""
+        from rig.report import blank, dress, new_figure
+
+        _, layout, paint = page
+        fig = self.figures.get(layout)
+        if fig is None:
+            fig = self.figures[layout] = _WARM.pop(layout, None) or new_figure(layout)
+        else:
+            blank(fig)
+        paint(fig)
+        dress(fig, self.title)
+        return fig
+
+    def close(self) -> None:
         from rig.mpl import pyplot
 
-        for fig in figures.values():
+        for fig in self.figures.values():
             pyplot().close(fig)
+        self.figures.clear()
 
 
 def png_path(folder: Path, stem: str) -> Path:
     return Path(folder) / f"{safe_name(stem, 'figure')}.png"  # stems hold channel names
 
 
+def _save_png(fig, folder: Path, stem: str) -> str:
+    path = png_path(folder, stem)
+    fig.savefig(path, dpi=PNG_DPI)
+    return str(path)
+
+
 def write_pngs(pages, folder: Path, title: str) -> list[str]:
-    written = []
-    for stem, fig in _painted(pages, title):
-        path = png_path(folder, stem)
-        fig.savefig(path, dpi=PNG_DPI)
-        written.append(str(path))
-    return written
+    painter = Painter(title)
+    try:
+        return [_save_png(painter.paint(page), folder, page[0]) for page in pages]
+    finally:
+        painter.close()
 
 
-def write_pdf(pages, pdf: Path, title: str, summary: dict | None, with_png_in: Path | None = None) -> list[str]:
-    """``pdf``: the summary page of ``summary`` (if given), then one page per entry of ``pages``.
-    ``with_png_in``: also save each page there as PNG (the one-process path)."""
+def _pdf_pages(pdf: Path, title: str):
     from matplotlib.backends.backend_pdf import PdfPages
 
+    return PdfPages(pdf, metadata={"Title": title.replace("\n", " - "), "Creator": "rig analyze"})
+
+
+def write_pdf(pages, pdf: Path, title: str, summary: dict | None, with_png_in: Path | None = None,
+              painter: Painter | None = None) -> list[str]:
+    """``pdf``: the summary page of ``summary`` (if given), then one page per entry of ``pages``.
+    ``with_png_in``: also save each page there as PNG (the one-process path). ``painter``: paint
+    on its figures (left open), else on figures of its own."""
     from rig.mpl import pyplot
 
+    own = painter is None
+    painter = painter or Painter(title)
     written = []
-    with PdfPages(pdf, metadata={"Title": title.replace("\n", " - "), "Creator": "rig analyze"}) as doc:
-        if summary is not None:  # one session: its numbers come first
-            from rig.report_summary import summary_page
+    try:
+        with _pdf_pages(pdf, title) as doc:
+            if summary is not None:  # one session: its numbers come first
+                from rig.report_summary import summary_page
 
-            page = summary_page(summary)
-            doc.savefig(page)
-            pyplot().close(page)
-        for stem, fig in _painted(pages, title):
-            if with_png_in is not None:
-                path = png_path(with_png_in, stem)
-                fig.savefig(path, dpi=PNG_DPI)
-                written.append(str(path))
-            doc.savefig(fig)
+                page = summary_page(summary)
+                doc.savefig(page)
+                pyplot().close(page)
+            for stem, layout, paint in pages:
+                fig = painter.paint((stem, layout, paint))
+                if with_png_in is not None:
+                    written.append(_save_png(fig, with_png_in, stem))
+                doc.savefig(fig)
+    finally:
+        if own:
+            painter.close()
     return written
 
 
@@ -80,10 +115,12 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
                 parallel: bool = True) -> dict:
     """Save each page as ``folder/<stem>.png`` and/or as a page of ``pdf`` (after the summary
     page of ``summary``). ``parallel``: the PDF in a forked child when both are written
-    (:func:`rig.forked.in_two_processes`). Returns {"png": [paths], "pdf": path or None}."""
-    from rig.forked import can_fork, in_two_processes
+    (:func:`rig.forked.in_two_processes`), the PNGs shared between the two. Returns
+    {"png": [paths], "pdf": path or None}."""
+    from rig.forked import Claims, can_fork, in_two_processes
     from rig.mpl import pyplot
 
+    pages = list(pages)
     pyplot()  # matplotlib imported and set up before any fork: the child inherits it
     if not (png and pdf is not None):
         written = write_pngs(pages, folder, title) if png else []
@@ -92,6 +129,94 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
         return {"png": written, "pdf": str(pdf) if pdf is not None else None}
     if not (parallel and can_fork()):
         return {"png": write_pdf(pages, pdf, title, summary, with_png_in=folder), "pdf": str(pdf)}
-    written = in_two_processes(lambda: write_pngs(pages, folder, title), lambda: write_pdf(pages, pdf, title, summary),
-                               str(pdf))
-    return {"png": written, "pdf": str(pdf)}
+    claims = Claims(len(pages))
+
+    def pngs_from_the_front():
+        painter = Painter(title)
+        try:
+            while (k := claims.take_front()) is not None:
+                _save_png(painter.paint(pages[k]), folder, pages[k][0])
+        finally:
+            painter.close()
+
+    def pdf_then_pngs_from_the_back():
+        painter = Painter(title)
+        write_pdf(pages, pdf, title, summary, painter=painter)
+        while (k := claims.take_back()) is not None:
+            _save_png(painter.paint(pages[k]), folder, pages[k][0])
+
+    in_two_processes(pngs_from_the_front, pdf_then_pngs_from_the_back, str(pdf))
+    return {"png": [str(png_path(folder, stem)) for stem, _, _ in pages], "pdf": str(pdf)}
+
+
+def warm() -> None:
+    """Do ahead what writing the pages would pay first, so that :func:`write_pages` afterwards
+    pays only the drawing: import pyplot (Agg), the PDF backend (and fontTools where the PDF
+    fonts are TrueType), the report modules; load the font list and the fonts of the pages and
+    of the summary page; build the reused figure of each layout, paint it once with sample data
+    through the report's own page code, draw it as PNG and as PDF page (renderer, tick objects,
+    text-layout cache) and blank it for the first real page (the next :class:`Painter` takes
+    it). For a process that will write pages later (e.g. started alongside a session); it
+    needs no data. Costs ~0.6-0.9 s of CPU (about the same as it saves); idempotent: a second
+    call only re-makes figures a write has since taken."""
+    import io
+
+    import matplotlib
+
+    from rig.mpl import pyplot
+    from rig.report import SINGLE, STACK, blank, new_figure, session_pages
+    from rig.report_summary import summary_page
+
+    plt = pyplot()
+    import matplotlib.backends.backend_agg  # noqa: F401 - imported here rather than at the first page
+    import matplotlib.backends.backend_pdf  # noqa: F401
+
+    if matplotlib.rcParams["pdf.fonttype"] == 42:
+        import fontTools.subset  # noqa: F401 - TrueType subsets when the PDF closes
+    todo = [layout for layout in (SINGLE, STACK) if layout not in _WARM]
+    if not todo:
+        return
+    sample = _sample_result()
+    painter = Painter("warm-up\nwarm-up")
+    buffer = io.BytesIO()
+    with _pdf_pages(buffer, "warm-up") as doc:
+        page = summary_page(sample.summary)
+        doc.savefig(page)
+        plt.close(page)
+        for stem, layout, paint in session_pages(sample):
+            if layout in todo and layout not in painter.figures:
+                fig = painter.paint((stem, layout, paint))
+                fig.savefig(io.BytesIO(), dpi=PNG_DPI)
+                doc.savefig(fig)
+    for layout, fig in painter.figures.items():
+        blank(fig)
+        _WARM[layout] = fig
+    painter.figures.clear()
+    for layout in todo:  # a layout the sample had no page of: at least the figure
+        if layout not in _WARM:
+            _WARM[layout] = new_figure(layout)
+
+
+def _sample_result():
+    """A small stand-in for :class:`rig.analyze_session.SessionResult` with one response, one
+    drive loopback and their FRF: what :func:`rig.report.session_pages` reads, nothing more."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    f = np.linspace(0.0, 120.0, 241)
+    psd = 1e-4 / (1.0 + (f / 5.0) ** 4) + 1e-12
+    coh = np.clip(1.0 - f / 150.0, 0.0, 1.0)
+    H = (1.0 / (1.0 + 1j * f / 10.0)) * 3.0
+    channels = {"warm_response": {"unit": "m/s^2", "location": "carbody_centre", "rms": 0.1, "peak_abs": 0.3},
+                "warm_drive": {"unit": "V", "location": "loopback:shaker_front", "rms": 1.0, "peak_abs": 2.0}}
+    summary = {"file": "warm-up.h5", "session": {"backend": "sim", "track_class": 6, "speed_kmh_full_scale": 300.0,
+                                                 "seed": 1, "created_utc": "-"},
+               "duration_s": 1.0, "sample_rate_hz": 2000.0, "status": "completed", "channels": channels,
+               "bogie_base_anti_peaks_hz": [2.4, 7.0],
+               "model_comparison": {"warm_response": {"band_hz": [3.0, 20.0], "mean_abs_db_error": 1.0,
+                                                      "mean_db_error": -1.0}},
+               "frf": {"warm_response/warm_drive": {"unit": "(m/s^2)/V"}}}
+    return SimpleNamespace(summary=summary, f=f, psd={"warm_response": psd, "warm_drive": psd * 10.0},
+                           predicted={"warm_response": psd * 1.2}, drive_coherence={"warm_response": coh},
+                           frf={("warm_response", "warm_drive"): (H, coh)})
