@@ -99,6 +99,21 @@ def blank(fig) -> None:
         ax.set_prop_cycle(None)  # colours start again at C0, as on a new axes
 
 
+def vlines(ax, xs, label: str | None = None, **style) -> None:
+    """Full-height vertical lines at ``xs`` (data units), as ``ax.axvline`` draws one each (the
+    same pixels, the same data limits, one legend entry ``label``), as one broken line: one
+    artist to lay out and draw instead of one per line (~5 ms each on a page)."""
+    from matplotlib.lines import Line2D
+
+    xs = np.asarray(xs, dtype=float)
+    if xs.size == 0:
+        return
+    x = np.repeat(xs, 3)
+    x[2::3] = np.nan
+    y = np.tile([0.0, 1.0, np.nan], xs.size)
+    ax.add_line(Line2D(x, y, transform=ax.get_xaxis_transform(), label=label, **style))
+
+
 def _psd_figure(result, name: str, fig=None):
     s, f = result.summary, result.f
     sel = _sel(f)
@@ -118,8 +133,7 @@ def _psd_figure(result, name: str, fig=None):
         title += (f": mean |error| {cmp['mean_abs_db_error']:.2f} dB"
                   + ("" if bias is None else f", mean error {bias:+.2f} dB")
                   + f" over {cmp['band_hz'][0]:g}-{cmp['band_hz'][1]:g} Hz")
-    for k, fa in enumerate(s["bogie_base_anti_peaks_hz"]):
-        ax.axvline(fa, color="0.55", ls=":", lw=0.8, label="bogie-base anti-peaks" if k == 0 else None)
+    vlines(ax, s["bogie_base_anti_peaks_hz"], color="0.55", ls=":", lw=0.8, label="bogie-base anti-peaks")
     ax.set_title(title, fontsize=9, y=1.0)  # y given: no search for overlaps above the axes (there are none)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(psd_label(unit))
@@ -159,8 +173,7 @@ def _frf_figure(result, resp: str, fig=None):
         ax1.loglog(f[sel], np.abs(Hm[sel]), label=f"from {d}", lw=1, color=f"C{k}")
         ax2.semilogx(f[sel], np.degrees(np.angle(Hm[sel])), lw=0.8, color=f"C{k}")
         ax3.semilogx(f[sel], coh[sel], lw=1, color=f"C{k}")
-    for fa in result.summary["bogie_base_anti_peaks_hz"]:
-        ax1.axvline(fa, color="0.55", ls=":", lw=0.8)
+    vlines(ax1, result.summary["bogie_base_anti_peaks_hz"], color="0.55", ls=":", lw=0.8)
     ax1.set_title(f"H1 FRF: {resp} from each drive loopback (single input; drawn where coherence "
                   f"≥ {COHERENCE_MIN:g})", fontsize=9, y=1.0)
     ax1.set_ylabel(f"|H1| ({pretty_unit(unit or '').replace('(V)', 'V')})")
