@@ -23,6 +23,9 @@ from pathlib import Path
 from rig.out_paths import safe_name
 
 PNG_DPI = 110
+#: zlib level of the PNGs: 1 instead of Pillow's 6 costs ~15 % more bytes, saves ~15 ms a page
+#: (the pixels are the same: PNG is lossless)
+PNG_COMPRESS_LEVEL = 1
 
 #: figures built by :func:`warm`, by layout: the next :class:`Painter` takes them
 _WARM: dict = {}
@@ -64,7 +67,7 @@ def png_path(folder: Path, stem: str) -> Path:
 
 def _save_png(fig, folder: Path, stem: str) -> str:
     path = png_path(folder, stem)
-    fig.savefig(path, dpi=PNG_DPI)
+    fig.savefig(path, dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     return str(path)
 
 
@@ -186,7 +189,7 @@ def warm() -> None:
         for stem, layout, paint in session_pages(sample):
             if layout in todo and layout not in painter.figures:
                 fig = painter.paint((stem, layout, paint))
-                fig.savefig(io.BytesIO(), dpi=PNG_DPI)
+                fig.savefig(io.BytesIO(), dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
                 doc.savefig(fig)
     for layout, fig in painter.figures.items():
         blank(fig)

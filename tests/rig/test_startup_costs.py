@@ -130,7 +130,11 @@ title = session_title(r.summary)
 done = {"can_fork": can_fork()}
 d = out / "new-figure-each"; d.mkdir()
 done["one_by_one"] = write_figures(session_figures(r), d, r.summary, pdf=d / "report.pdf")["png"]
-for name, parallel in (("parallel", True), ("serial", False)):
+for name, parallel in (("parallel", True), ("serial", False), ("warm", True)):
+    if name == "warm":
+        from rig.report_pages import _WARM, warm
+        warm()
+        done["warmed"] = sorted(_WARM)
     d = out / name; d.mkdir()
     done[name] = write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel)["png"]
 try:
@@ -167,14 +171,21 @@ def test_reused_figures_and_the_forked_report_write_the_same_pages(written_pages
     assert done["can_fork"]  # the forked path was the one taken (2 cores, one thread)
     names = [p.rsplit("/", 1)[1] for p in done["one_by_one"]]
     assert len(names) == 7
-    assert [p.rsplit("/", 1)[1] for p in done["parallel"]] == names == [p.rsplit("/", 1)[1] for p in done["serial"]]
-    for name in names:  # the same pixels: reusing a figure leaves nothing of the previous page
+    assert done["warmed"] == ["single", "stack"]
+    for path in ("parallel", "serial", "warm"):
+        assert [p.rsplit("/", 1)[1] for p in done[path]] == names
+    for name in names:  # the same pixels: reusing a figure (or a warmed one) leaves nothing of the previous page
         a = _pixels(out / "new-figure-each" / name)
-        assert np.array_equal(a, _pixels(out / "parallel" / name)), name
-        assert np.array_equal(a, _pixels(out / "serial" / name)), name
+        for path in ("parallel", "serial", "warm"):
+            assert np.array_equal(a, _pixels(out / path / name)), (path, name)
     text = _pdf_text(out / "new-figure-each" / "report.pdf")
     assert len(text) == 8 and "Session summary" in text[0] and "PSD of" in text[1]
-    assert _pdf_text(out / "parallel" / "report.pdf") == text == _pdf_text(out / "serial" / "report.pdf")
+    for path in ("parallel", "serial", "warm"):
+        assert _pdf_text(out / path / "report.pdf") == text, path
+    # the page text is text, the tick labels' superscripts and the symbols included (Type 3 fonts
+    # of matplotlib >= 3.11 map each glyph back to Unicode, as TrueType does)
+    assert "10⁻" in text[1] and "≥ 0.5" in text[1] and "(m/s²)" in text[1]
+    assert "frequency (Hz)" in text[5] and "phase (°)" in text[5]
 
 
 def test_a_failing_forked_report_is_an_error_naming_the_report(written_pages):
