@@ -130,9 +130,14 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
         if pdf is not None:
             write_pdf(pages, pdf, title, summary)
         return {"png": written, "pdf": str(pdf) if pdf is not None else None}
-    if not (parallel and can_fork()):
+    claims = None
+    if parallel and can_fork():
+        try:
+            claims = Claims(len(pages))
+        except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
+            claims = None
+    if claims is None:
         return {"png": write_pdf(pages, pdf, title, summary, with_png_in=folder), "pdf": str(pdf)}
-    claims = Claims(len(pages))
 
     def pngs_from_the_front():
         painter = Painter(title)
