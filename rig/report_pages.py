@@ -205,6 +205,19 @@ def warm() -> None:
             _WARM[layout] = new_figure(layout)
 
 
+def warmed_layouts() -> list[str]:
+    """The layouts whose figure :func:`warm` built and no write has taken yet."""
+    return sorted(_WARM)
+
+
+def discard_warm() -> None:
+    """Close the figures :func:`warm` built (a process that will write no pages after all)."""
+    from rig.mpl import pyplot
+
+    while _WARM:
+        pyplot().close(_WARM.popitem()[1])
+
+
 def _sample_result():
     """A small stand-in for :class:`rig.analyze_session.SessionResult` with one response, one
     drive loopback and their FRF: what :func:`rig.report.session_pages` reads, nothing more."""
@@ -212,13 +225,15 @@ def _sample_result():
 
     import numpy as np
 
+    from drivers.interfaces import LOOPBACK_PREFIX
+
     f = np.linspace(0.0, 120.0, 241)
     psd = 1e-4 / (1.0 + (f / 5.0) ** 4) + 1e-12
     coh = np.clip(1.0 - f / 150.0, 0.0, 1.0)
     H = (1.0 / (1.0 + 1j * f / 10.0)) * 3.0
     channels = {"warm_response": {"unit": "m/s^2", "location": "carbody_centre", "rms": 0.1, "peak_abs": 0.3},
-                "warm_drive": {"unit": "V", "location": "loopback:shaker_front", "rms": 1.0, "peak_abs": 2.0}}
-    summary = {"file": "warm-up.h5", "session": {"backend": "sim", "track_class": 6, "speed_kmh_full_scale": 300.0,
+                "warm_drive": {"unit": "V", "location": f"{LOOPBACK_PREFIX}shaker_front", "rms": 1.0, "peak_abs": 2.0}}
+    summary = {"file": "warm-up.h5", "session": {"backend": "-", "track_class": 6, "speed_kmh_full_scale": 300.0,
                                                  "seed": 1, "created_utc": "-"},
                "duration_s": 1.0, "sample_rate_hz": 2000.0, "status": "completed", "channels": channels,
                "bogie_base_anti_peaks_hz": [2.4, 7.0],

@@ -116,23 +116,26 @@ def test_vlines_draw_what_axvline_draws():
 
 def test_warm_leaves_blank_figures_for_the_first_pages():
     from rig.report import SINGLE, STACK
-    from rig.report_pages import _WARM, Painter, warm
+    from rig.report_pages import Painter, discard_warm, warm, warmed_layouts
 
+    plt = pyplot()
+    before = set(plt.get_fignums())
     warm()
     try:
-        assert sorted(_WARM) == [SINGLE, STACK]
-        assert [len(_WARM[SINGLE].axes), len(_WARM[STACK].axes)] == [1, 3]
-        for fig in _WARM.values():
+        assert warmed_layouts() == [SINGLE, STACK]
+        warmed = [plt.figure(n) for n in set(plt.get_fignums()) - before]
+        assert sorted(len(fig.axes) for fig in warmed) == [1, 3]  # the two layouts, nothing else left open
+        for fig in warmed:
             for ax in fig.axes:  # painted once on sample data, then blanked: nothing of it is left
                 assert not ax.lines and not ax.patches and not ax.texts and ax.get_legend() is None
-        figure = _WARM[STACK]
+        stack = next(fig for fig in warmed if len(fig.axes) == 3)
         painter = Painter("title")
-        assert painter.paint(("x", STACK, lambda fig: fig)) is figure and STACK not in _WARM  # taken, once
+        assert painter.paint(("x", STACK, lambda fig: fig)) is stack  # the first page takes the warmed figure
+        assert warmed_layouts() == [SINGLE]  # once
         painter.close()
     finally:
-        for fig in list(_WARM.values()):
-            pyplot().close(fig)
-        _WARM.clear()
+        discard_warm()
+    assert warmed_layouts() == [] and set(plt.get_fignums()) == before
 
 
 # forks: a fresh process (this one may hold threads of other tests)

@@ -132,9 +132,9 @@ d = out / "new-figure-each"; d.mkdir()
 done["one_by_one"] = write_figures(session_figures(r), d, r.summary, pdf=d / "report.pdf")["png"]
 for name, parallel in (("parallel", True), ("serial", False), ("warm", True)):
     if name == "warm":
-        from rig.report_pages import _WARM, warm
+        from rig.report_pages import warm, warmed_layouts
         warm()
-        done["warmed"] = sorted(_WARM)
+        done["warmed"] = warmed_layouts()
     d = out / name; d.mkdir()
     done[name] = write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel)["png"]
 try:
