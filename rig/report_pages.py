@@ -160,42 +160,43 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
 def warm() -> None:
     """Do ahead what writing the pages would pay first, so that :func:`write_pages` afterwards
     pays only the drawing: import pyplot (Agg), the PDF backend (and fontTools where the PDF
-    fonts are TrueType), the report modules; load the font list and the fonts of the pages and
-    of the summary page; build the reused figure of each layout, paint it once with sample data
-    through the report's own page code, draw it as PNG and as PDF page (renderer, tick objects,
-    text-layout cache) and blank it for the first real page (the next :class:`Painter` takes
-    it). For a process that will write pages later (e.g. started alongside a session); it
-    needs no data. Costs ~0.6-0.9 s of CPU (about the same as it saves); idempotent: a second
-    call only re-makes figures a write has since taken."""
+    fonts are TrueType) and the report modules; load the font list and the fonts of the pages
+    and of the summary page (regular, bold, monospaced); build the reused figure of each layout,
+    paint it once with sample data through the report's own page code and draw it once at the
+    PNG resolution (renderer, tick objects, text-layout cache), then blank it for the first real
+    page (the next :class:`Painter` takes it). For a process that will write pages later (e.g.
+    one started alongside a session): it needs no data and starts no thread. Costs ~0.5-0.9 s of
+    CPU on this machine, most of it the imports; a second call only re-makes the figures a write
+    has taken since. :func:`discard_warm` closes them if no pages are written after all."""
     import io
 
     import matplotlib
 
     from rig.mpl import pyplot
     from rig.report import SINGLE, STACK, blank, new_figure, session_pages
-    from rig.report_summary import summary_page
 
     plt = pyplot()
     import matplotlib.backends.backend_agg  # noqa: F401 - imported here rather than at the first page
     import matplotlib.backends.backend_pdf  # noqa: F401
 
+    import rig.report_summary  # noqa: F401
     if matplotlib.rcParams["pdf.fonttype"] == 42:
         import fontTools.subset  # noqa: F401 - TrueType subsets when the PDF closes
     todo = [layout for layout in (SINGLE, STACK) if layout not in _WARM]
     if not todo:
         return
-    sample = _sample_result()
+    # the PDF path once, with the fonts of the summary page
+    fonts = plt.figure(figsize=(2, 1))
+    fonts.text(0.1, 0.6, "Session 0.5 m/s^2", weight="bold")
+    fonts.text(0.1, 0.2, "channel 0.5 m/s^2", family="monospace", fontsize=7.2)
+    with _pdf_pages(io.BytesIO(), "warm-up") as doc:
+        doc.savefig(fonts)
+    plt.close(fonts)
     painter = Painter("warm-up\nwarm-up")
-    buffer = io.BytesIO()
-    with _pdf_pages(buffer, "warm-up") as doc:
-        page = summary_page(sample.summary)
-        doc.savefig(page)
-        plt.close(page)
-        for stem, layout, paint in session_pages(sample):
-            if layout in todo and layout not in painter.figures:
-                fig = painter.paint((stem, layout, paint))
-                fig.savefig(io.BytesIO(), dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-                doc.savefig(fig)
+    for stem, layout, paint in session_pages(_sample_result()):
+        if layout in todo and layout not in painter.figures:
+            fig = painter.paint((stem, layout, paint))
+            fig.savefig(io.BytesIO(), dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     for layout, fig in painter.figures.items():
         blank(fig)
         _WARM[layout] = fig
