@@ -181,3 +181,63 @@ def test_claims_hand_each_item_to_exactly_one_of_two_processes(tmp_path, n):
     if n == 40:
         assert len(there) > len(here)  # the faster process took more
     assert done["after"] == [None, None]
+
+
+# the PNG side made slow in this process only: the PDF child, done first, takes PNGs from the back
+_SHARED = """
+import json, os, sys, time
+from pathlib import Path
+import rig.report_pages as pages
+from rig.analyze_session import AnalysisOptions, compute
+from rig.report import session_pages, session_title
+from rig.session_file import open_session
+
+with open_session(sys.argv[1], probe=False) as sf:
+    r = compute(sf, AnalysisOptions())
+out = Path(sys.argv[2])
+parent = os.getpid()
+save = pages._save_png
+
+def slow_here(fig, folder, stem):
+    if os.getpid() == parent and slow:
+        time.sleep(1.0)
+    path = save(fig, folder, stem)
+    with open(out / "writers.txt", "a") as f:
+        f.write(f"{stem} {'parent' if os.getpid() == parent else 'child'}\\n")
+    return path
+
+pages._save_png = slow_here
+title = session_title(r.summary)
+for name, parallel in (("shared", True), ("serial", False)):
+    slow = parallel
+    d = out / name
+    d.mkdir()
+    written = pages.write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel)
+print(json.dumps({"pngs": [Path(p).name for p in written["png"]]}))
+"""
+
+
+def test_the_pdf_child_takes_the_pngs_left_and_the_files_are_the_same(default_session_file, tmp_path):
+    from pypdf import PdfReader
+
+    proc = subprocess.run([sys.executable, "-c", _SHARED, str(default_session_file), str(tmp_path)], env=rig_env(),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    names = json.loads(proc.stdout.strip().splitlines()[-1])["pngs"]
+    lines = (tmp_path / "writers.txt").read_text().split("\n")
+    shared = [line.split() for line in lines[:len(names)]]  # the shared run's lines come first
+    by_child = [stem for stem, who in shared if who == "child"]
+    assert sorted(stem for stem, _ in shared) == sorted(n[:-4] for n in names)  # each PNG written once
+    assert by_child and len(by_child) < len(names)  # both processes wrote some
+    assert by_child == [n[:-4] for n in names][::-1][:len(by_child)]  # the child from the last page backwards
+    for name in names:
+        a = _png_file(tmp_path / "shared" / name)
+        assert np.array_equal(a, _png_file(tmp_path / "serial" / name)), name
+    text = [[p.extract_text() for p in PdfReader(str(tmp_path / d / "report.pdf")).pages] for d in ("shared", "serial")]
+    assert len(text[0]) == 8 and text[0] == text[1]
+
+
+def _png_file(path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"))
