@@ -179,6 +179,8 @@ def warm() -> None:
     import matplotlib.backends.backend_agg  # noqa: F401 - imported here rather than at the first page
     import matplotlib.backends.backend_pdf  # noqa: F401
 
+    import multiprocessing.synchronize  # noqa: F401 - the lock of rig.forked.Claims (~20 ms)
+
     import rig.report_summary  # noqa: F401
     if matplotlib.rcParams["pdf.fonttype"] == 42:
         import fontTools.subset  # noqa: F401 - TrueType subsets when the PDF closes
