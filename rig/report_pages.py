@@ -149,9 +149,12 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
 
     def pdf_then_pngs_from_the_back():
         painter = Painter(title)
-        write_pdf(pages, pdf, title, summary, painter=painter)
-        while (k := claims.take_back()) is not None:
-            _save_png(painter.paint(pages[k]), folder, pages[k][0])
+        try:
+            write_pdf(pages, pdf, title, summary, painter=painter)
+            while (k := claims.take_back()) is not None:
+                _save_png(painter.paint(pages[k]), folder, pages[k][0])
+        finally:
+            painter.close()
 
     in_two_processes(pngs_from_the_front, pdf_then_pngs_from_the_back, str(pdf))
     return {"png": [str(png_path(folder, stem)) for stem, _, _ in pages], "pdf": str(pdf)}
@@ -165,9 +168,9 @@ def warm() -> None:
     paint it once with sample data through the report's own page code and draw it once at the
     PNG resolution (renderer, tick objects, text-layout cache), then blank it for the first real
     page (the next :class:`Painter` takes it). For a process that will write pages later (e.g.
-    one started alongside a session): it needs no data and starts no thread. Costs ~0.5-0.9 s of
-    CPU on this machine, most of it the imports; a second call only re-makes the figures a write
-    has taken since. :func:`discard_warm` closes them if no pages are written after all."""
+    one started alongside a session): it needs no data and starts no thread. Costs 0.9-1.6 s of
+    CPU on this 2-core machine at load ~2 (~0.55 s of it the imports) and saves the write about
+    0.3-0.6 s; a second call only re-makes the figures a write has taken since. :func:`discard_warm` closes them if no pages are written after all."""
     import io
 
     import matplotlib
