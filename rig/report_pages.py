@@ -19,6 +19,7 @@ text caches.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from rig.out_paths import safe_name
 
@@ -115,17 +116,22 @@ def write_pdf(pages, pdf: Path, title: str, summary: dict | None, with_png_in: P
 
 
 def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool = True, pdf: Path | None = None,
-                parallel: bool = True) -> dict:
+                parallel: bool = True, also_here: Callable[[], None] | None = None) -> dict:
     """Save each page as ``folder/<stem>.png`` and/or as a page of ``pdf`` (after the summary
     page of ``summary``). ``parallel``: the PDF in a forked child when both are written
-    (:func:`rig.forked.in_two_processes`), the PNGs shared between the two. Returns
-    {"png": [paths], "pdf": path or None}."""
+    (:func:`rig.forked.in_two_processes`), the PNGs shared between the two. ``also_here``: other
+    work of this process (e.g. the exports), done here while the child starts on the PDF (the
+    PNG sharing evens it out), or first of all when there is no child; it must not change
+    ``summary``'s content that the summary page shows. Returns {"png": [paths], "pdf": path or
+    None}."""
     from rig.forked import Claims, can_fork, in_two_processes
     from rig.mpl import pyplot
 
     pages = list(pages)
     pyplot()  # matplotlib imported and set up before any fork: the child inherits it
+    also_here = also_here or (lambda: None)
     if not (png and pdf is not None):
+        also_here()
         written = write_pngs(pages, folder, title) if png else []
         if pdf is not None:
             write_pdf(pages, pdf, title, summary)
@@ -137,9 +143,11 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
         except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
             claims = None
     if claims is None:
+        also_here()
         return {"png": write_pdf(pages, pdf, title, summary, with_png_in=folder), "pdf": str(pdf)}
 
     def pngs_from_the_front():
+        also_here()
         painter = Painter(title)
         try:
             while (k := claims.take_front()) is not None:

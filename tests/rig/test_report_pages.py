@@ -212,7 +212,9 @@ for name, parallel in (("shared", True), ("serial", False)):
     slow = parallel
     d = out / name
     d.mkdir()
-    written = pages.write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel)
+    also = lambda: (d / "also.txt").write_text("parent" if os.getpid() == parent else "child")
+    written = pages.write_pages(session_pages(r), d, r.summary, title, pdf=d / "report.pdf", parallel=parallel,
+                                also_here=also)
 print(json.dumps({"pngs": [Path(p).name for p in written["png"]]}))
 """
 
@@ -235,6 +237,8 @@ def test_the_pdf_child_takes_the_pngs_left_and_the_files_are_the_same(default_se
         assert np.array_equal(a, _png_file(tmp_path / "serial" / name)), name
     text = [[p.extract_text() for p in PdfReader(str(tmp_path / d / "report.pdf")).pages] for d in ("shared", "serial")]
     assert len(text[0]) == 8 and text[0] == text[1]
+    for d in ("shared", "serial"):  # the other work of this process, done once, here
+        assert (tmp_path / d / "also.txt").read_text() == "parent"
 
 
 def _png_file(path) -> np.ndarray:
