@@ -168,17 +168,21 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
     return {"png": [str(png_path(folder, stem)) for stem, _, _ in pages], "pdf": str(pdf)}
 
 
-def warm() -> None:
+def warm(draw: bool = True) -> None:
     """Do ahead what writing the pages would pay first, so that :func:`write_pages` afterwards
     pays only the drawing: import pyplot (Agg), the PDF backend (and fontTools where the PDF
     fonts are TrueType) and the report modules; load the font list and the fonts of the pages
-    and of the summary page (regular, bold, monospaced); build the reused figure of each layout,
-    paint it once with sample data through the report's own page code and draw it once at the
-    PNG resolution (renderer, tick objects, text-layout cache), then blank it for the first real
-    page (the next :class:`Painter` takes it). For a process that will write pages later (e.g.
-    one started alongside a session): it needs no data and starts no thread. Costs 0.9-1.6 s of
-    CPU on this 2-core machine at load ~2 (~0.55 s of it the imports) and saves the write about
-    0.3-0.6 s; a second call only re-makes the figures a write has taken since. :func:`discard_warm` closes them if no pages are written after all."""
+    and of the summary page (regular, bold, monospaced); build the reused figure of each layout
+    and (``draw``) paint it once with sample data through the report's own page code and draw
+    it once at the PNG resolution (renderer, tick objects, text-layout cache), then blank it
+    for the first real page (the next :class:`Painter` takes it). For a process that will write
+    pages later (e.g. one started alongside a session): it needs no data and starts no thread.
+
+    Cost on this 2-core machine at load ~2 (CPU): ~0.8 s the imports (after numpy, scipy,
+    h5py), ~0.3 s the sample drawing; the first page of each layout is then ~25 ms cheaper in
+    each process than with the figures alone (``draw=False``). A second call only re-makes the
+    figures a write has taken since; :func:`discard_warm` closes them if no pages are written
+    after all."""
     import io
 
     import matplotlib
@@ -206,7 +210,7 @@ def warm() -> None:
         doc.savefig(fonts)
     plt.close(fonts)
     painter = Painter("warm-up\nwarm-up")
-    for stem, layout, paint in session_pages(_sample_result()):
+    for stem, layout, paint in session_pages(_sample_result()) if draw else []:
         if layout in todo and layout not in painter.figures:
             fig = painter.paint((stem, layout, paint))
             fig.savefig(io.BytesIO(), dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})

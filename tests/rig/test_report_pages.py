@@ -114,13 +114,14 @@ def test_vlines_draw_what_axvline_draws():
     np.testing.assert_allclose(limits[0], limits[1], rtol=1e-12)
 
 
-def test_warm_leaves_blank_figures_for_the_first_pages():
+@pytest.mark.parametrize("draw", [True, False])
+def test_warm_leaves_blank_figures_for_the_first_pages(draw):
     from rig.report import SINGLE, STACK
     from rig.report_pages import Painter, discard_warm, warm, warmed_layouts
 
     plt = pyplot()
     before = set(plt.get_fignums())
-    warm()
+    warm(draw=draw)
     try:
         assert warmed_layouts() == [SINGLE, STACK]
         warmed = [plt.figure(n) for n in set(plt.get_fignums()) - before]
