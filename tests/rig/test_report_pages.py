@@ -164,7 +164,8 @@ def here():
     return taken
 
 mine = in_two_processes(here, there, child_file)
-print(json.dumps({"here": mine, "there": json.load(open(child_file)), "after": [claims.take_front(), claims.take_back()]}))
+after = [claims.take_front(), claims.take_back()]
+print(json.dumps({"here": mine, "there": json.load(open(child_file)), "after": after}))
 """
 
 
