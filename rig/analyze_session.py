@@ -295,25 +295,33 @@ def key_figures(summary: dict) -> dict:
 def _write_one(result: SessionResult, folder: Path, figures: bool, exports: bool, report: bool) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     s = result.summary
+    write_exports = None
     if exports:
-        from rig.exports import write_psd_csv, write_uff_frf, write_uff_psd
-
-        s["exports"] = [write_psd_csv(folder / "psd.csv", result)]
         try:
             import pyuff  # noqa: F401 - a dependency, but keep the analysis usable without it
-        except ImportError:
+            uff = True
+        except ImportError:  # decided before the pages: the summary page lists the warnings
             s["warnings"].append("pyuff is not installed: the UFF 58 exports were skipped")
-        else:
-            s["exports"] += [write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
+            uff = False
+
+        def write_exports():
+            from rig.exports import write_psd_csv, write_uff_frf, write_uff_psd
+
+            s["exports"] = [write_psd_csv(folder / "psd.csv", result)]
+            if uff:
+                s["exports"] += [write_uff_psd(folder / "psd.uff", result), write_uff_frf(folder / "frf.uff", result)]
     if figures or report:
         from rig.report import session_pages, session_title
         from rig.report_pages import write_pages
 
+        # the exports are written here while the forked child starts on report.pdf
         written = write_pages(session_pages(result), folder, s, session_title(s), png=figures,
-                              pdf=folder / "report.pdf" if report else None)
+                              pdf=folder / "report.pdf" if report else None, also_here=write_exports)
         s["figures"] = written["png"]
         if report:
             s["report"] = written["pdf"]
+    elif write_exports is not None:
+        write_exports()
     (folder / "summary.json").write_text(json.dumps(s, indent=2))
 
 
