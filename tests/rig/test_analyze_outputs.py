@@ -160,3 +160,24 @@ def test_channel_selection_keeps_the_drives(default_session_file, tmp_path):
     assert summary["comfort_full_scale"] is None  # the carbody channel was not selected
     assert sorted(summary["frf"]) == ["bogie_front_z/drive_front_loopback", "bogie_front_z/drive_rear_loopback"]
     assert not list((tmp_path / "sel").glob("*.png"))
+
+
+def test_without_pyuff_the_uff_exports_are_skipped_and_the_summary_page_says_so(default_session_file, tmp_path,
+                                                                               monkeypatch):
+    """The exports are written while the forked child draws report.pdf: the warning that pyuff
+    is missing must still reach the summary page (decided before the pages)."""
+    import sys
+
+    from pypdf import PdfReader
+
+    from rig.analyze_session import analyze
+
+    monkeypatch.setitem(sys.modules, "pyuff", None)  # `import pyuff` raises ImportError, as when not installed
+    out = tmp_path / "out"
+    summary = analyze(default_session_file, out, probe=False)
+    warning = "pyuff is not installed: the UFF 58 exports were skipped"
+    assert warning in summary["warnings"]
+    assert [p.rsplit("/", 1)[-1] for p in summary["exports"]] == ["psd.csv"]
+    assert not list(out.glob("*.uff")) and (out / "psd.csv").is_file()
+    first_page = " ".join(PdfReader(str(out / "report.pdf")).pages[0].extract_text().split())
+    assert "pyuff is not installed" in first_page, first_page[:2000]
