@@ -2,7 +2,8 @@
 
 ``s' = A s + B u``, ``y = C s + D u`` with ``u`` held constant over each sample (what a
 D/A converter does). The discrete system ``s[k+1] = Ad s[k] + Bd u[k]`` (``Ad = e^{A dt}``,
-``Bd = int_0^dt e^{A t} dt B``, from ``scipy.signal.cont2discrete``) is diagonalised
+``Bd = int_0^dt e^{A t} dt B``, both from one matrix exponential of the augmented matrix,
+:func:`zoh_discretise`) is diagonalised
 (``Ad = V diag(lam) V^-1``); one modal coordinate of each conjugate pair is kept. The
 modal recursion ``z[k+1] = lam z[k] + d[k]`` is evaluated exactly in chunks of ``L``
 samples: inside a chunk ``z[cL+k] = lam^k s_c + sum_{j<k} lam^(k-1-j) d[cL+j]`` (a
@@ -15,9 +16,22 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 CHUNK = 32
+
+
+def zoh_discretise(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation: ``(Ad (n, n), Bd (n, m))`` for ``A`` (n, n), ``B`` (n, m).
+
+    ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]`` (the input held over the step is a state with
+    zero derivative), so one matrix exponential gives both; ``C`` and ``D`` are unchanged by a ZOH.
+    Kept free of ``scipy.signal`` (over a second to import) so that a session does not load it."""
+    A, B = np.atleast_2d(np.asarray(A, dtype=float)), np.asarray(B, dtype=float).reshape(len(A), -1)
+    n, m = B.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = A, B
+    em = scipy.linalg.expm(aug * float(dt_s))
+    return em[:n, :n], em[:n, n:]
 
 
 class ZohPlant:
@@ -25,7 +39,8 @@ class ZohPlant:
 
     def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt_s: float):
         self.dt_s = float(dt_s)
-        Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), self.dt_s, method="zoh")
+        Ad, Bd = zoh_discretise(A, B, self.dt_s)
+        Cd, Dd = np.asarray(C, dtype=float), np.asarray(D, dtype=float)
         lam, V = scipy.linalg.eig(Ad)
         cond = np.linalg.cond(V)
         if not np.isfinite(cond) or cond > 1e10:
