@@ -20,6 +20,13 @@ from signals.calibration import DriveCalibration
 from signals.drive import raised_cosine_envelope, scan_blocks
 from signals.excitations.base import Excitation
 
+#: samples synthesised at once for the small blocks of a session (:meth:`DriveSource.block`):
+#: 2 s at 2 kHz; a few hundred kB of drive held, whatever the session's length
+READ_AHEAD_SAMPLES = 4096
+#: a drive-limit pass (:meth:`DriveSource.scan`) over at most this many samples keeps the drive it
+#: synthesised for the session (2^18: 131 s at 2 kHz, 8 MB of z0 and volts)
+KEEP_SCAN_SAMPLES = 1 << 18
+
 
 class DriveSource:
     """Streams ``(z0, volts)`` blocks of one session; see the module docstring.
@@ -34,6 +41,7 @@ class DriveSource:
         self.n_samples = excitation.n_samples
         self.ramp_samples = int(round(self.ramp_s * self.sample_rate_hz))
         self.volts_per_metre = calibration.volts_per_metre
+        self._ahead: tuple[int, np.ndarray, np.ndarray] | None = None  # (start, z0, volts) read ahead
 
     @property
     def kind(self) -> str:
@@ -48,6 +56,23 @@ class DriveSource:
         return raised_cosine_envelope(np.arange(start, start + n), self.n_samples, self.ramp_samples)
 
     def block(self, start: int, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(z0 (n, 2) m, volts (n, 2) V)`` of samples ``start .. start + n - 1`` (new arrays).
+
+        Small blocks inside the session are cut from a read-ahead span of
+        :data:`READ_AHEAD_SAMPLES` synthesised at once: the samples are the same (every kind is
+        block-size independent, bit for bit, and the drive law and the fades act sample by
+        sample), the fixed cost of one synthesis is paid once per span instead of once per block; after
+        a :meth:`scan` of a short session they are cut from the drive the scan kept."""
+        ahead = self._ahead
+        if n_samples <= 0 or ahead is None or not ahead[0] <= start <= start + n_samples <= ahead[0] + len(ahead[1]):
+            if not 0 < n_samples < READ_AHEAD_SAMPLES or start < 0 or start + n_samples > self.n_samples:
+                return self._synthesise(start, n_samples)
+            span = min(READ_AHEAD_SAMPLES, self.n_samples - start)
+            ahead = self._ahead = (start, *self._synthesise(start, span))
+        i = start - ahead[0]
+        return ahead[1][i:i + n_samples].copy(), ahead[2][i:i + n_samples].copy()
+
+    def _synthesise(self, start: int, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
         env = self.envelope(start, n_samples)
         if self.excitation.quantity == "volts":
             x = self.excitation.block(start, n_samples)
@@ -88,10 +113,25 @@ class DriveSource:
         return DriveSource(self.excitation.fresh(), self.calibration, self.ramp_s)
 
     def scan(self, consumers=(), block_samples: int = 65536) -> dict:
-        """Stream the whole session once through a fresh copy (this one is untouched); each
+        """Stream the whole session once through a fresh copy (this one's samples are untouched); each
         ``consumer(start, z0, volts)`` sees every block in order. Returns the exact statistics
-        ``{"z0_m": {...}, "volts": {...}}`` (rms, peak, crest factor per column)."""
-        return scan_blocks(self.fresh().block, self.n_samples, consumers, block_samples)
+        ``{"z0_m": {...}, "volts": {...}}`` (rms, peak, crest factor per column).
+
+        A session of at most :data:`KEEP_SCAN_SAMPLES` keeps what the pass synthesised: this source's
+        :meth:`block` then cuts its blocks from it (the same samples, bit for bit: the fresh copy
+        is the description round trip) instead of synthesising the drive a second time."""
+        keep = 0 < self.n_samples <= KEEP_SCAN_SAMPLES
+        if keep:
+            z_all, v_all = np.empty((self.n_samples, 2)), np.empty((self.n_samples, 2))
+
+            def kept(start: int, z0: np.ndarray, volts: np.ndarray) -> None:
+                z_all[start:start + len(z0)], v_all[start:start + len(volts)] = z0, volts
+
+            consumers = (kept, *consumers)
+        stats = scan_blocks(self.fresh().block, self.n_samples, consumers, block_samples)
+        if keep:
+            self._ahead = (0, z_all, v_all)
+        return stats
 
     def peak_volts(self, block_samples: int = 65536) -> float:
         return float(max(self.scan(block_samples=block_samples)["volts"]["peak"]))

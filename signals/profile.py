@@ -63,13 +63,20 @@ class ProfileStream:
         self._amplitude[0] = 0.0
         self._k = np.arange(f.size)
         self._cache: dict[tuple[int, int], np.ndarray] = {}
+        self._spectra: dict[int, np.ndarray] = {}  # segment j's spectrum, shared by its delays and orders
+        self._shifts: dict[float, np.ndarray] = {}  # fractional delay -> its phase factor (n // 2 + 1,)
 
     # -- segments -------------------------------------------------------------------------
     def _spectrum(self, j: int) -> np.ndarray:
-        # segment j's noise comes from the seed sequence [seed, (j + 1) mod 2^32]; j >= -1 for the
-        # undelayed output, more negative j only under a delay longer than one hop
-        rng = np.random.default_rng([self.seed, (j + 1) % 2**32])
-        return np.fft.rfft(rng.standard_normal(self.n)) * self._amplitude
+        """Segment j's shaped spectrum (read only: callers multiply it into new arrays); made once
+        per segment and evicted with it, however many delays and derivative orders use it."""
+        spectrum = self._spectra.get(j)
+        if spectrum is None:
+            # segment j's noise comes from the seed sequence [seed, (j + 1) mod 2^32]; j >= -1 for the
+            # undelayed output, more negative j only under a delay longer than one hop
+            rng = np.random.default_rng([self.seed, (j + 1) % 2**32])
+            spectrum = self._spectra[j] = np.fft.rfft(rng.standard_normal(self.n)) * self._amplitude
+        return spectrum
 
     def _segment(self, j: int, column: int, frac: float, order: int = 0) -> np.ndarray:
         """``s_j(m - frac)`` (order 0) or its derivative per sample (order 1) for m = 0..N-1
@@ -79,7 +86,10 @@ class ProfileStream:
         if seg is None:
             spectrum = self._spectrum(j)
             if frac:
-                spectrum = spectrum * np.exp(-2j * np.pi * self._k * frac / self.n)
+                shift = self._shifts.get(frac)
+                if shift is None:  # one per delay (a handful): the fractional-delay phase
+                    shift = self._shifts[frac] = np.exp(-2j * np.pi * self._k * frac / self.n)
+                spectrum = spectrum * shift
             if order:
                 spectrum = spectrum * (2j * np.pi * self._k / self.n)
                 spectrum[-1] = 0.0  # Nyquist bin: no unique derivative
@@ -94,6 +104,8 @@ class ProfileStream:
     def _evict(self, oldest_needed: int) -> None:
         for key in [k for k in self._cache if k[0] < oldest_needed]:
             del self._cache[key]
+        for j in [j for j in self._spectra if j < oldest_needed]:
+            del self._spectra[j]
 
     # -- public -----------------------------------------------------------------------------
     def block(self, start: int, n_samples: int, rate: bool = False):
