@@ -78,10 +78,11 @@ def _hdf5_cause(exc: Exception) -> str:
     return text.splitlines()[0][:160] if text else type(exc).__name__
 
 
-def headroom_bytes(path: Path) -> float:
-    """Bytes the file can still grow: free space of its file system and the process's file-size limit."""
+def headroom_bytes(path: Path, folder: str | None = None) -> float:
+    """Bytes the file can still grow: free space of its file system and the process's file-size limit
+    (``folder``: ``path``'s folder as a string, if the caller has it at hand)."""
     try:
-        st = os.statvfs(path.parent)
+        st = os.statvfs(folder if folder is not None else path.parent)
         free = float(st.f_bavail) * st.f_frsize
     except OSError:
         free = float("inf")
@@ -131,6 +132,8 @@ class SessionRecorder:
                  chunk_samples: int = 2000, reserve_bytes: int = DEFAULT_RESERVE_BYTES, io_hook=None,
                  flush_interval_s: float = FLUSH_INTERVAL_S):
         self.path = Path(path)
+        self._folder = str(self.path.parent)  # where the free space is asked (every data write)
+        self._facts: dict[int, tuple[str, int, int]] = {}
         self.flush_interval_s = max(0.0, float(flush_interval_s))
         self.n_flushes = 0  # flushes of the file after data writes or events (for the benchmarks)
         self._last_flush = time.monotonic()
@@ -227,6 +230,9 @@ class SessionRecorder:
             ds.dims[1].label = second
         self.events.dims[0].attach_scale(self.event_index)
         self.events.dims[0].label = "event"
+        # each dataset's name, rows per chunk and bytes per value, asked of h5py once (every block uses them)
+        self._facts = {id(ds): (ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize)
+                       for ds in (self.ai, self.ao, self.exc, self.time, self.events, self.event_index)}
         f.flush()
         f.swmr_mode = True
 
@@ -248,7 +254,7 @@ class SessionRecorder:
             return False
         if not self.reserve_bytes:
             return True
-        room = headroom_bytes(self.path)
+        room = headroom_bytes(self.path, self._folder)
         crossed = self._low_space_crossed(room)
         room = self._make_room(room)
         if crossed is not None:
@@ -282,23 +288,29 @@ class SessionRecorder:
                 self._release_reserve()
         except OSError:
             self._reserve_left = 0
-        return headroom_bytes(self.path)
+        return headroom_bytes(self.path, self._folder)
+
+    def _facts_of(self, ds: h5py.Dataset) -> tuple[str, int, int]:
+        """``(name, rows per chunk (0: contiguous), bytes per value)`` of one of the file's datasets."""
+        facts = self._facts.get(id(ds))
+        return facts if facts is not None else (ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize)
 
     def _append(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
         """Queue rows ``start..`` of a time series; written to the file (one resize + write per
         dataset) by the next :meth:`flush`, which comes before the queue holds more than one chunk."""
-        waiting = self._waiting_rows.get(ds.name, 0)
-        pending = self._pending.get(ds.name)
+        name, chunk_rows, itemsize = self._facts_of(ds)
+        waiting = self._waiting_rows.get(name, 0)
+        pending = self._pending.get(name)
         if pending is not None and start != pending[1] + waiting:  # not contiguous: write the queue out
-            self._write_out(ds.name)
-        if waiting and ds.chunks and waiting + len(data) > ds.chunks[0]:
+            self._write_out(name)
+        if waiting and chunk_rows and waiting + len(data) > chunk_rows:
             self.flush()  # at most one chunk of rows beyond what is on disk (a failed write loses no more)
             waiting = 0
-        pending = self._pending.setdefault(ds.name, (ds, int(start), []))
+        pending = self._pending.setdefault(name, (ds, int(start), []))
         pending[2].append(np.asarray(data))
-        self._length[ds.name] = max(self._length.get(ds.name, 0), int(start) + len(data))
-        self._unflushed_bytes += int(np.size(data)) * ds.dtype.itemsize
-        self._waiting_rows[ds.name] = self._waiting_rows.get(ds.name, 0) + len(data)
+        self._length[name] = max(self._length.get(name, 0), int(start) + len(data))
+        self._unflushed_bytes += int(np.size(data)) * itemsize
+        self._waiting_rows[name] = self._waiting_rows.get(name, 0) + len(data)
 
     def _write_out(self, name: str | None = None) -> None:
         """Write the queued rows of one dataset (all: ``None``) to the file: resize + write."""
@@ -309,11 +321,18 @@ class SessionRecorder:
 
     def _put_now(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
         end = start + len(data)
+        name = self._facts_of(ds)[0]
         try:
-            if end > self._stored.get(ds.name, 0):
+            if end > self._stored.get(name, 0):
                 ds.resize(end, axis=0)
-                self._stored[ds.name] = end
-            ds[start:end] = data
+                self._stored[name] = end
+            if ds.dtype.fields is None:  # numbers: the rows straight to libhdf5, which converts them to
+                data = np.ascontiguousarray(data)  # the dataset's type as ``ds[start:end] = data`` has it do
+                space = ds.id.get_space()
+                space.select_hyperslab((start,) + (0,) * (data.ndim - 1), data.shape)
+                ds.id.write(h5py.h5s.create_simple(data.shape), space, data)
+            else:
+                ds[start:end] = data
         except Exception as exc:  # noqa: BLE001 - libhdf5 raises RuntimeError/OSError/ValueError on a failed write
             self._fail(exc)
 
@@ -360,7 +379,7 @@ class SessionRecorder:
         :class:`DiskFullError` (the session aborts with "disk full")."""
         if not self.reserve_bytes or self.poisoned or self.closed or self.dropped_writes:
             return
-        room = headroom_bytes(self.path)
+        room = headroom_bytes(self.path, self._folder)
         self._pending_full = self._pending_full or self._low_space_crossed(room)
         if self.low_space:
             self._make_room(room)
@@ -377,7 +396,7 @@ class SessionRecorder:
             for ds, data in pairs:
                 self._append(ds, start, data)
             end = start + len(pairs[0][1])
-            t0 = self._length.get(self.time.name, 0)
+            t0 = self._length.get(self._facts_of(self.time)[0], 0)
             if end > t0:
                 self._append(self.time, t0, np.arange(t0, end) / self.fs)
             self.flush(force=False)
