@@ -20,9 +20,12 @@ class TwinPlant:
     response (Markov parameters) from rod force to rod deflection as a block-Toeplitz matrix (a
     matrix product per iteration); the outputs and the next state are then corrected by
     superposition (``y = y1 + G_y (f - f1)``, modal state ``z += sum_k lam^(n-1-k) B_f df_k``).
+    ``G`` and ``G_y`` are lower block-triangular (no output before its force): they are applied in
+    bands of :attr:`BAND` samples, each band's rows only against the forces up to its end.
     """
 
     MAX_PIECE = 256
+    BAND = 50  # samples per band of the block-triangular products (a band stops at its last force)
 
     def __init__(self, ss: TwinStateSpace, dt_s: float, tol: float = 1e-5, max_iterations: int = 50):
         self.ss = ss
@@ -54,7 +57,8 @@ class TwinPlant:
         return h
 
     def _matrices(self, n: int):
-        """(G_y (n (p+2), 2n), G_rod (2n, 2n), state weights W (m, n)) for a piece of n samples."""
+        """(G_y bands of the sensor rows, G_rod bands, state weights W (m, n)) for a piece of n
+        samples; a band is ``(columns it uses, matrix (rows, columns))``, see :meth:`_apply`."""
         got = self._cache.get(n)
         if got is None:
             h = self.markov(n)
@@ -62,12 +66,25 @@ class TwinPlant:
             lag = k[:, None] - k[None, :]
             T = np.where(lag[..., None, None] >= 0, h[np.maximum(lag, 0)], 0.0)  # (n, n, q, 2)
             q = self.p + 2
-            Gy = T.transpose(0, 2, 1, 3).reshape(n * q, 2 * n)
-            rod = (np.arange(n)[:, None] * q + self.p + np.arange(2)[None, :]).ravel()
+            Gy = T.transpose(0, 2, 1, 3).reshape(n * q, 2 * n)  # row k q + i: output i at sample k
+            sensors = (k[:, None] * q + np.arange(self.p)[None, :]).ravel()
+            rod = (k[:, None] * q + self.p + np.arange(2)[None, :]).ravel()
             W = self.plant.lam[:, None] ** (n - 1 - k)[None, :]
-            got = (Gy, Gy[rod], W)
+            got = (self._bands(Gy[sensors], self.p, n), self._bands(Gy[rod], 2, n), W)
             self._cache = {n: got} if len(self._cache) > 4 else {**self._cache, n: got}
         return got
+
+    def _bands(self, G: np.ndarray, per_sample: int, n: int) -> list[tuple[int, np.ndarray]]:
+        """Split ``G`` (n per_sample, 2 n), lower block-triangular, into bands of BAND samples,
+        each cut at the last force column its rows depend on."""
+        return [(2 * min(n, i + self.BAND),
+                 np.ascontiguousarray(G[i * per_sample:min(n, i + self.BAND) * per_sample, :2 * min(n, i + self.BAND)]))
+                for i in range(0, n, self.BAND)]
+
+    @staticmethod
+    def _apply(bands: list[tuple[int, np.ndarray]], x: np.ndarray) -> np.ndarray:
+        """``G @ x`` from the bands of :meth:`_bands` (the zeros above the diagonal skipped)."""
+        return np.concatenate([G @ x[:cols] for cols, G in bands])
 
     def warm(self, n_samples: int) -> None:
         """Build the piece matrices a block of ``n_samples`` will need, ahead of the first block
@@ -99,14 +116,14 @@ class TwinPlant:
         Gy, Grod, W = self._matrices(n)
         force = self.scale * rod_hardening_force(d1)
         for it in range(1, self.max_iterations + 1):
-            new = self.scale * rod_hardening_force(d1 + (Grod @ (force - guess).ravel()).reshape(n, 2))
+            new = self.scale * rod_hardening_force(d1 + self._apply(Grod, (force - guess).ravel()).reshape(n, 2))
             change = np.max(np.abs(new - force))
             force = new
             if change <= self.tol * max(np.max(np.abs(force)), 1e-12):
                 break
         self.iterations.append(it)
         df = force - guess
-        y = y1 + (Gy @ df.ravel()).reshape(n, self.p + 2)
+        y = y1[:, :self.p] + self._apply(Gy, df.ravel()).reshape(n, self.p)
         self.plant.z = self.plant.z + (W * (self.plant.Bm[:, 2:] @ df.T)).sum(axis=1)
         self.last_force = force[-1].copy()
-        return y[:, :self.p]
+        return y
