@@ -42,6 +42,7 @@ from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
 from rig.health import HealthMonitor
 from drivers.registry import is_simulated
 from rig.recorder import DiskFullError, RecorderError, SessionRecorder
+from rig.record_queue import RecordQueue
 from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_block
 
 IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
@@ -134,7 +135,7 @@ class SessionRunner:
         self._abort_sample = 0
         self._abort_lock = threading.RLock()
         self._progress = threading.Condition()  # an RLock inside: safe from the signal handler
-        self._rec_q: queue.Queue = queue.Queue(maxsize=max(4, int(queue_blocks)))
+        self._rec_q = RecordQueue(max(4, int(queue_blocks)))  # wakes the recorder once per few items
         self._pending_events: list[tuple[float, str, str]] = []
         self._events_lock = threading.Lock()
         self._record_data = True  # False after a dropped block: the file ends where it is contiguous
