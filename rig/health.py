@@ -26,6 +26,8 @@ present verdict per channel ("ok", "dead", "stuck", "learning") for the live vie
 """
 from __future__ import annotations
 
+import statistics
+
 import numpy as np
 
 
@@ -55,7 +57,7 @@ class HealthMonitor:
 
     def gain(self, i: int) -> float:
         r = self._ratios[i]
-        return float(np.median(r)) if r else float("nan")
+        return float(statistics.median(r)) if r else float("nan")  # np.median's value, without its overhead
 
     def update(self, volts: np.ndarray, drive_volts: np.ndarray | None) -> list[tuple[str, str]]:
         """One input block ``volts`` (n, n_ch) and the drive commanded for the same samples
@@ -64,7 +66,7 @@ class HealthMonitor:
         v = np.asarray(volts, dtype=float)
         if v.size == 0 or not np.all(np.isfinite(v)):
             return []
-        sq = np.sum((v - v.mean(axis=0)) ** 2, axis=0)
+        sq = np.sum((v - np.add.reduce(v, axis=0) / len(v)) ** 2, axis=0)  # v.mean(axis=0), bit for bit
         dsq = np.sum(np.diff(v, axis=0) ** 2, axis=0) / 2.0  # white noise: the variance per sample
         if self._learn_floor and len(v) >= 2:
             self.floor = np.minimum(self.floor, np.sqrt(dsq / (len(v) - 1)))

@@ -38,8 +38,10 @@ def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fracti
         found.append(("nan", f"non-finite samples on {', '.join(bad)}"))
         return found
     peak_v = np.abs(volts).max(axis=0)
-    hist = volts if rms_window is None else rms_window
-    rms_v = np.sqrt(np.mean(hist**2, axis=0))
+    rms_v = None
+    if any(lim.rms_units is not None for lim in limits):  # the session's peak checks have none: no rms
+        hist = volts if rms_window is None else rms_window
+        rms_v = np.sqrt(np.mean(hist**2, axis=0))
     for i, lim in enumerate(limits):
         if peak_v[i] >= over_range_fraction * lim.range_v:
             found.append(("over-range", f"{lim.name}: {peak_v[i]:.4g} V reaches the +/-{lim.range_v:g} V range"))
@@ -47,8 +49,8 @@ def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fracti
         if lim.peak_units is not None and peak_units > lim.peak_units:
             found.append(("limit", f"{lim.name}: peak {peak_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.peak_units:g} {lim.unit}"))
-        rms_units = rms_v[i] / lim.sensitivity_v_per_unit
-        if lim.rms_units is not None and rms_units > lim.rms_units:
+        if lim.rms_units is not None and rms_v[i] / lim.sensitivity_v_per_unit > lim.rms_units:
+            rms_units = rms_v[i] / lim.sensitivity_v_per_unit
             found.append(("limit", f"{lim.name}: rms {rms_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.rms_units:g} {lim.unit}"))
     return found
