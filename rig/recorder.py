@@ -97,6 +97,11 @@ def headroom_bytes(path: Path, folder: str | None = None) -> float:
     return free
 
 
+def _facts(ds: h5py.Dataset) -> tuple[str, int, int, tuple, bool]:
+    """``(name, rows per chunk (0: contiguous), bytes per value, shape of one row, numbers (not records))``."""
+    return ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize, tuple(ds.shape[1:]), ds.dtype.fields is None
+
+
 def _allocate(path: Path, n_bytes: int) -> None:
     """Create ``path`` with ``n_bytes`` of really allocated blocks (not a sparse file)."""
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -133,7 +138,7 @@ class SessionRecorder:
                  flush_interval_s: float = FLUSH_INTERVAL_S):
         self.path = Path(path)
         self._folder = str(self.path.parent)  # where the free space is asked (every data write)
-        self._facts: dict[int, tuple[str, int, int]] = {}
+        self._facts: dict[int, tuple] = {}  # id(dataset) -> _Facts.of(dataset)
         self.flush_interval_s = max(0.0, float(flush_interval_s))
         self.n_flushes = 0  # flushes of the file after data writes or events (for the benchmarks)
         self._last_flush = time.monotonic()
@@ -231,8 +236,8 @@ class SessionRecorder:
         self.events.dims[0].attach_scale(self.event_index)
         self.events.dims[0].label = "event"
         # each dataset's name, rows per chunk and bytes per value, asked of h5py once (every block uses them)
-        self._facts = {id(ds): (ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize)
-                       for ds in (self.ai, self.ao, self.exc, self.time, self.events, self.event_index)}
+        self._facts = {id(ds): _facts(ds) for ds in (self.ai, self.ao, self.exc, self.time, self.events,
+                                                      self.event_index)}
         f.flush()
         f.swmr_mode = True
 
@@ -290,15 +295,15 @@ class SessionRecorder:
             self._reserve_left = 0
         return headroom_bytes(self.path, self._folder)
 
-    def _facts_of(self, ds: h5py.Dataset) -> tuple[str, int, int]:
-        """``(name, rows per chunk (0: contiguous), bytes per value)`` of one of the file's datasets."""
+    def _facts_of(self, ds: h5py.Dataset) -> tuple[str, int, int, tuple, bool]:
+        """:func:`_facts` of one of the file's datasets (asked of h5py once)."""
         facts = self._facts.get(id(ds))
-        return facts if facts is not None else (ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize)
+        return facts if facts is not None else _facts(ds)
 
     def _append(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
         """Queue rows ``start..`` of a time series; written to the file (one resize + write per
         dataset) by the next :meth:`flush`, which comes before the queue holds more than one chunk."""
-        name, chunk_rows, itemsize = self._facts_of(ds)
+        name, chunk_rows, itemsize, _, _ = self._facts_of(ds)
         waiting = self._waiting_rows.get(name, 0)
         pending = self._pending.get(name)
         if pending is not None and start != pending[1] + waiting:  # not contiguous: write the queue out
@@ -321,13 +326,13 @@ class SessionRecorder:
 
     def _put_now(self, ds: h5py.Dataset, start: int, data: np.ndarray) -> None:
         end = start + len(data)
-        name = self._facts_of(ds)[0]
+        name, _, _, row_shape, numeric = self._facts_of(ds)
         try:
             if end > self._stored.get(name, 0):
-                ds.resize(end, axis=0)
+                ds.id.set_extent((end, *row_shape))  # ds.resize(end, axis=0) without its checks
                 self._stored[name] = end
-            if ds.dtype.fields is None:  # numbers: the rows straight to libhdf5, which converts them to
-                data = np.ascontiguousarray(data)  # the dataset's type as ``ds[start:end] = data`` has it do
+            if numeric:  # numbers: the rows straight to libhdf5, which converts them to the
+                data = np.ascontiguousarray(data)  # dataset's type as ``ds[start:end] = data`` has it do
                 space = ds.id.get_space()
                 space.select_hyperslab((start,) + (0,) * (data.ndim - 1), data.shape)
                 ds.id.write(h5py.h5s.create_simple(data.shape), space, data)
