@@ -132,9 +132,11 @@ class ProfileStream:
             for j in range(j_first, j_last + 1):
                 x = pos - j * self.hop
                 w = self._window(x)
-                sel = w > 0
-                if not sel.any():
+                inside = np.flatnonzero(w > 0)
+                if not inside.size:
                     continue
+                # the window is positive on one interval of x: the rows a..b-1 (slices, not a mask)
+                sel = slice(inside[0], inside[-1] + 1) if inside[-1] + 1 - inside[0] == inside.size else w > 0
                 m = (idx[sel] - whole - j * self.hop) % self.n
                 seg = self._segment(j, col if frac else -1, frac)[m]
                 out[sel, col] += w[sel] * seg
