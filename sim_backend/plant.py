@@ -8,9 +8,11 @@ D/A converter does). The discrete system ``s[k+1] = Ad s[k] + Bd u[k]`` (``Ad = 
 modal recursion ``z[k+1] = lam z[k] + d[k]`` is evaluated exactly in chunks of ``L``
 samples: inside a chunk ``z[cL+k] = lam^k s_c + sum_{j<k} lam^(k-1-j) d[cL+j]`` (a
 precomputed lower-triangular Toeplitz product for all modes at once) and the chunk start
-states are chained ``s_{c+1} = lam^L s_c + sum_j lam^(L-1-j) d[cL+j]``. So a block costs a
-few array products and a loop over ``n/L`` chunks, not a Python loop per sample. The
-state is kept between blocks.
+states follow from the chain ``s_{c+1} = lam^L s_c + t_c`` (``t_c = sum_j lam^(L-1-j) d[cL+j]``,
+the chunk's zero-start response one step past its end) in closed form,
+``s_c = lam^(cL) s_0 + sum_{i<c} lam^((c-1-i)L) t_i`` (a second, small Toeplitz product). So a
+block costs a few array products, not a Python loop per sample or per chunk. The state is
+kept between blocks.
 """
 from __future__ import annotations
 
@@ -68,8 +70,8 @@ class ZohPlant:
         # transposed Toeplitz, (m, L_j, L_k): lam^(k-1-j) for j < k, so that (chunks, L_j) @ it -> (chunks, L_k)
         self._toeplitz_t = np.ascontiguousarray(
             np.where(diff[None] >= 0, self.lam[:, None, None] ** np.maximum(diff, 0)[None], 0))
-        self._tail = self.lam[:, None] ** (CHUNK - 1 - k)[None, :]  # (m, L): lam^(L-1-j)
         self._lam_l = self.lam**CHUNK
+        self._chains: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # chunks per block -> _chain(chunks)
 
     @property
     def state(self) -> np.ndarray:
@@ -78,6 +80,17 @@ class ZohPlant:
 
     def reset(self) -> None:
         self.z[:] = 0
+
+    def _chain(self, n_chunks: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(lam^(cL) (m, C), lam^((c-1-i)L) for i < c, else 0 (m, C_i, C_c))`` for C chunks."""
+        got = self._chains.get(n_chunks)
+        if got is None:
+            c = np.arange(n_chunks)
+            lag = c[None, :] - 1 - c[:, None]  # (C_i, C_c): c - 1 - i
+            got = (self._lam_l[:, None] ** c[None, :],
+                   np.where(lag[None] >= 0, self._lam_l[:, None, None] ** np.maximum(lag, 0)[None], 0))
+            self._chains = {n_chunks: got} if len(self._chains) > 4 else {**self._chains, n_chunks: got}
+        return got
 
     def step_block(self, u: np.ndarray) -> np.ndarray:
         """Advance over ``u`` (n_samples, m); returns y (n_samples, p) at the same instants.
@@ -93,13 +106,11 @@ class ZohPlant:
         d = np.zeros((m, n_chunks * CHUNK), dtype=complex)
         d[:, :n] = self.Bm @ u.T  # modal forcing d[k], (m, n)
         d = d.reshape(m, n_chunks, CHUNK)
-        particular = np.matmul(d, self._toeplitz_t)  # (m, chunks, L): zero-start response in each chunk
-        tails = np.einsum("mcj,mj->mc", d, self._tail)  # (m, chunks)
-        zs = particular
-        state = self.z
-        for c in range(n_chunks):
-            zs[:, c, :] += self._pow * state[:, None]
-            state = self._lam_l * state + tails[:, c]
+        zs = np.matmul(d, self._toeplitz_t)  # (m, chunks, L): zero-start response in each chunk
+        tails = self.lam[:, None] * zs[:, :, -1] + d[:, :, -1]  # (m, chunks): one step past each chunk
+        powers, chain = self._chain(n_chunks)
+        starts = powers * self.z[:, None] + np.matmul(tails[:, None, :], chain)[:, 0, :]  # (m, chunks)
+        zs += self._pow[:, None, :] * starts[:, :, None]
         zs = zs.reshape(m, -1)
         self.z = zs[:, n].copy()
         return (self.Cm @ zs[:, :n]).real.T + u @ self.D.T
