@@ -63,10 +63,11 @@ class TwinPlant:
         if got is None:
             h = self.markov(n)
             k = np.arange(n)
-            lag = k[:, None] - k[None, :]
-            T = np.where(lag[..., None, None] >= 0, h[np.maximum(lag, 0)], 0.0)  # (n, n, q, 2)
             q = self.p + 2
-            Gy = T.transpose(0, 2, 1, 3).reshape(n * q, 2 * n)  # row k q + i: output i at sample k
+            # block Toeplitz T[k, i, j, f] = h[k - j, i, f] (0 for j > k), as windows of h after n - 1 zero lags
+            padded = np.concatenate([np.zeros((n - 1, q, 2)), h])
+            T = np.lib.stride_tricks.sliding_window_view(padded, n, axis=0)[..., ::-1]  # (k, i, f, j)
+            Gy = T.transpose(0, 1, 3, 2).reshape(n * q, 2 * n)  # row k q + i: output i at sample k
             sensors = (k[:, None] * q + np.arange(self.p)[None, :]).ravel()
             rod = (k[:, None] * q + self.p + np.arange(2)[None, :]).ravel()
             W = self.plant.lam[:, None] ** (n - 1 - k)[None, :]
