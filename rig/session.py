@@ -7,9 +7,11 @@ States (docs/safety.md)::
 
 The output thread streams drive blocks to ``backend.ao`` no more than ``lead_blocks`` ahead
 of what the input has read back (what the device has played), so that an abort can bring
-the drive to zero within ``ramp_down_max_s`` of being requested; it synthesises the next block
-while it waits for that block's slot (a slow block of the drive source then eats less of the
-lead), and applies the level and any abort ramp only once the slot is free. The excitation carries
+the drive to zero within ``ramp_down_max_s`` of being requested (on the virtual clock, once the lead
+is full, it waits for two free blocks and writes both: half the thread wake-ups, never more lead);
+it synthesises the next block while it waits for that block's slot (a slow block of the drive
+source then eats less of the lead), and applies the level and any abort ramp only once the slot
+is free. The excitation carries
 the session's fade-in/out; every other level change (:meth:`SessionRunner.set_level`, the
 abort) is a raised-cosine ramp of :class:`rig.safety.LevelRamp`. The input thread reads
 ``backend.ai`` block by block, runs the safety monitors (non-finite samples, over-range,
@@ -123,6 +125,11 @@ class SessionRunner:
         if realtime is None:
             realtime = bool(backend.extras.get("realtime", not is_simulated(backend.name)))
         self.realtime = realtime
+        # Once the lead is full the output waits for this much lead to be left before it writes again:
+        # one block freed in real time (the device plays on), two on the virtual clock with a lead of
+        # 3 blocks or more (the input waits for nothing then; one wake-up of the output per two blocks)
+        self._refill_two = not realtime and int(lead_blocks) >= 3
+        self._refill_samples = self.lead_samples - (2 if self._refill_two else 1) * self.block
         self.queue_wait_s = float(queue_wait_s) if realtime else 600.0
         self.state = State.IDLE
         self.written = 0  # drive samples handed to the output
@@ -282,6 +289,10 @@ class SessionRunner:
                 if ahead is None and not self.aborting:  # off the critical path: the drive source's
                     ahead = (pos, *self.excitation.block(pos, min(self.block, end - pos)))  # bursts overlap the wait
                 with self._progress:
+                    if self._refill_two and pos - self.acquired >= self.lead_samples:  # full: wait for 2 free
+                        while (pos - self.acquired > self._refill_samples and not self.aborting
+                               and not self._input_done):
+                            self._progress.wait(0.2)
                     while (pos - self.acquired >= self.lead_samples and not self.aborting
                            and not self._input_done):
                         self._progress.wait(0.2)
@@ -381,7 +392,8 @@ class SessionRunner:
     def _advance(self, pos: int) -> None:
         with self._progress:
             self.acquired = pos
-            self._progress.notify_all()
+            if not self._refill_two or self.written - pos <= self._refill_samples:  # else the output sleeps on
+                self._progress.notify_all()
 
     def _check(self, pos: int, n: int, volts: np.ndarray) -> None:
         rms_v = self.rms.update(volts) if np.all(np.isfinite(volts)) else None
