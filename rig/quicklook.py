@@ -169,7 +169,7 @@ def warm() -> None:
     import matplotlib.backends.backend_pdf  # noqa: F401
     warm_pages = getattr(pages, "warm", None)
     if warm_pages is not None:
-        warm_pages()
+        warm_pages(draw=False)
 
 
 def _stop_on_sigterm(_signum, _frame):
