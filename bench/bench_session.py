@@ -3,7 +3,7 @@
 In process, as ``rig run`` does it: :func:`rig.config.load_config` (packaged defaults,
 duration overridden), :func:`rig.runner.prepare` and :func:`rig.runner.run_prepared` to a
 temporary file — excitation synthesis, the twin (virtual clock), safety checks, the HDF5
-recorder (SWMR, flushed every block) and the live bus, drained at 30 Hz by a consumer
+recorder (SWMR, its queued rows flushed every 0.5 s of wall time) and the live bus, drained at 30 Hz by a consumer
 thread as a viewer would. Value: recorded rig seconds per wall second of the whole thing
 (config, ``prepare`` with its drive-limit pass over the excitation, ``run_prepared``).
 
