@@ -18,20 +18,18 @@ lost, and ``status = "recording"`` (``rig recover`` makes it a plain file again)
 :meth:`SessionRecorder.close` leaves SWMR mode and writes the final ``status`` and
 ``abort_reason``.
 
-Disk space: a *reserve file* ``<file>.reserve`` of ``reserve_bytes`` is allocated beside
-the session file at the start. When the free space falls below half the reserve (another
-process filled the disk, or the file-size limit is near) the write that noticed it raises
-:class:`DiskFullError` once (the session aborts); the reserve file then gives its space back
-in pieces, just before the ramp-down writes and the final status need it. Once a data write has been
-dropped no later data write is made, so a file never has a hole: it ends where it is
-contiguous (``n_samples_recorded``).
+Disk space (:mod:`rig.disk_reserve`): a *reserve file* ``<file>.reserve`` of ``reserve_bytes``
+is allocated beside the session file at the start. When the free space falls below half the
+reserve (another process filled the disk, or the file-size limit is near) the write that
+noticed it raises :class:`DiskFullError` once (the session aborts); the reserve file then gives
+its space back in pieces, just before the ramp-down writes and the final status need it. Once a
+data write has been dropped no later data write is made, so a file never has a hole: it ends
+where it is contiguous (``n_samples_recorded``).
 """
 from __future__ import annotations
 
 import datetime as _dt
-import errno
 import json
-import os
 import re
 import time
 from pathlib import Path
@@ -39,10 +37,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-try:
-    import resource
-except ImportError:  # Windows: no file-size limits
-    resource = None
+# the errors are the recorder's too: ``from rig.recorder import DiskFullError, RecorderError``
+from rig.disk_reserve import DEFAULT_RESERVE_BYTES, ROOM_PER_WRITE_BYTES, DiskFullError, DiskReserve, RecorderError
 
 FORMAT = "rig-session"
 FORMAT_VERSION = 2  # 2: HDF5 1.10 format, dimension scales, NaN fill (docs/hdf5-schema.md)
@@ -50,21 +46,7 @@ LIBVER = ("v110", "v110")  # the lowest format SWMR allows; HDF5 1.10 readers op
 EVENT_DTYPE = np.dtype([("time_s", "f8"), ("kind", "S16"), ("detail", "S240")])
 
 
-class RecorderError(OSError):
-    """Writing the session file failed (disk full, permissions, ...)."""
-
-
-class DiskFullError(RecorderError):
-    """Free space (or the file-size limit) fell below the reserve: the session must end.
-
-    Raised once, by the write that crossed the reserve; that write and the following ones
-    (the ramp-down) are still stored in the space of the freed reserve file, so the file
-    closes cleanly with its status."""
-
-
-DEFAULT_RESERVE_BYTES = 4 * 1024 * 1024
 FLUSH_INTERVAL_S = 0.5  # wall seconds between flushes of the data writes (crash loss at most this)
-ROOM_PER_WRITE_BYTES = 512 * 1024  # free space wanted before a write (one block of chunks and metadata)
 UNFLUSHED_MAX_BYTES = ROOM_PER_WRITE_BYTES // 2  # flush sooner than FLUSH_INTERVAL_S past this much data
 _POISONED: list = []  # h5py files whose write failed: never touched again (closing them can crash libhdf5)
 
@@ -78,48 +60,9 @@ def _hdf5_cause(exc: Exception) -> str:
     return text.splitlines()[0][:160] if text else type(exc).__name__
 
 
-def headroom_bytes(path: Path, folder: str | None = None) -> float:
-    """Bytes the file can still grow: free space of its file system and the process's file-size limit
-    (``folder``: ``path``'s folder as a string, if the caller has it at hand)."""
-    try:
-        st = os.statvfs(folder if folder is not None else path.parent)
-        free = float(st.f_bavail) * st.f_frsize
-    except OSError:
-        free = float("inf")
-    if resource is None:
-        return free
-    try:
-        soft, _hard = resource.getrlimit(resource.RLIMIT_FSIZE)
-        if soft != resource.RLIM_INFINITY:
-            free = min(free, float(soft) - os.path.getsize(path))
-    except (OSError, ValueError):
-        pass
-    return free
-
-
 def _facts(ds: h5py.Dataset) -> tuple[str, int, int, tuple, bool]:
     """``(name, rows per chunk (0: contiguous), bytes per value, shape of one row, numbers (not records))``."""
     return ds.name, ds.chunks[0] if ds.chunks else 0, ds.dtype.itemsize, tuple(ds.shape[1:]), ds.dtype.fields is None
-
-
-def _allocate(path: Path, n_bytes: int) -> None:
-    """Create ``path`` with ``n_bytes`` of really allocated blocks (not a sparse file)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-    try:
-        if hasattr(os, "posix_fallocate"):
-            try:
-                os.posix_fallocate(fd, 0, n_bytes)
-                return
-            except OSError as exc:
-                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, getattr(errno, "ENOTSUP", -1)):
-                    raise
-        block = b"\0" * (1 << 20)
-        left = n_bytes
-        while left > 0:
-            left -= os.write(fd, block[:min(left, len(block))])
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class SessionRecorder:
@@ -137,7 +80,6 @@ class SessionRecorder:
                  chunk_samples: int = 2000, reserve_bytes: int = DEFAULT_RESERVE_BYTES, io_hook=None,
                  flush_interval_s: float = FLUSH_INTERVAL_S):
         self.path = Path(path)
-        self._folder = str(self.path.parent)  # where the free space is asked (every data write)
         self._facts: dict[int, tuple] = {}  # id(dataset) -> _Facts.of(dataset)
         self.flush_interval_s = max(0.0, float(flush_interval_s))
         self.n_flushes = 0  # flushes of the file after data writes or events (for the benchmarks)
@@ -147,32 +89,24 @@ class SessionRecorder:
         self._pending: dict[str, tuple] = {}  # dataset name -> (dataset, first row, [arrays]) not yet written
         self._length: dict[str, int] = {}  # rows of each time series, queued ones included
         self._stored: dict[str, int] = {}  # rows each dataset has in the file (its shape)
-        self.reserve_bytes = max(0, int(reserve_bytes))
-        self.reserve_path = self.path.with_name(self.path.name + ".reserve")
+        self.reserve = DiskReserve(self.path, reserve_bytes)
+        self.reserve_bytes = self.reserve.reserve_bytes
         self.io_hook = io_hook
         self.closed = False
         self.poisoned = False
-        self.low_space = False
         self.dropped_writes = 0
         self._pending_full: DiskFullError | None = None
-        self._reserve_left = self.reserve_bytes
         self.close_error = ""
         self.fs = float(attrs.get("sample_rate_hz", 1.0)) or 1.0
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise RecorderError(f"{self.path}: cannot create session file: {exc}") from None
-        if self.reserve_bytes:
-            try:
-                _allocate(self.reserve_path, self.reserve_bytes)
-            except OSError as exc:
-                self.reserve_path.unlink(missing_ok=True)
-                raise DiskFullError(f"{self.path}: cannot reserve {self.reserve_bytes / 1e6:.1f} MB beside the "
-                                    f"session file ({exc.strerror or exc}): not starting") from None
+        self.reserve.allocate()
         try:
             self.f = h5py.File(self.path, "w", libver=LIBVER)
         except (OSError, ValueError) as exc:
-            self._release_reserve()
+            self.reserve.release()
             raise RecorderError(f"{self.path}: cannot create session file: {exc}") from None
         try:
             self._create(attrs, ai_meta, ao_names, chunk_samples)
@@ -181,12 +115,12 @@ class SessionRecorder:
                 self.f.close()
             finally:
                 self.path.unlink(missing_ok=True)
-                self._release_reserve()
+                self.reserve.release()
             raise RecorderError(f"{self.path}: cannot create session file: {type(exc).__name__}: {exc}") from None
-        if self.reserve_bytes and headroom_bytes(self.path) < self.reserve_bytes / 2:
+        if self.reserve.too_little_to_start():
             self.f.close()
             self.path.unlink(missing_ok=True)
-            self._release_reserve()
+            self.reserve.release()
             raise DiskFullError(f"{self.path}: less than {self.reserve_bytes / 1e6:.1f} MB free: not starting")
 
     def _create(self, attrs: dict, ai_meta: dict, ao_names: list[str], chunk_samples: int) -> None:
@@ -241,59 +175,31 @@ class SessionRecorder:
         f.flush()
         f.swmr_mode = True
 
-    def _release_reserve(self) -> None:
-        self._reserve_left = 0
-        try:
-            self.reserve_path.unlink(missing_ok=True)
-        except OSError:
-            pass
+    @property
+    def low_space(self) -> bool:
+        """The free space has fallen below half the reserve (the session is ending)."""
+        return self.reserve.low_space
 
     def _guard(self) -> bool:
         """Check the free space before a data write; False: drop it (and every later one).
 
         The first time less than half the reserve is free, :class:`DiskFullError` is raised
         (after this write is stored). From then on the reserve file gives its space back
-        piece by piece, just before the writes that need it (``_make_room``)."""
+        piece by piece, just before the writes that need it (:meth:`DiskReserve.make_room`)."""
         if self.poisoned or self.closed or self.dropped_writes:
             self.dropped_writes += bool(self.dropped_writes)
             return False
         if not self.reserve_bytes:
             return True
-        room = headroom_bytes(self.path, self._folder)
-        crossed = self._low_space_crossed(room)
-        room = self._make_room(room)
+        room = self.reserve.room()
+        crossed = self.reserve.crossed(room)
+        room = self.reserve.make_room(room)
         if crossed is not None:
             raise crossed
         if room < ROOM_PER_WRITE_BYTES / 2:  # the reserve is used up too (the file-size limit, ...)
             self.dropped_writes += 1
             return False
         return True
-
-    def _low_space_crossed(self, room: float) -> DiskFullError | None:
-        """The first time ``room`` (bytes free) is below half the reserve: mark ``low_space`` and
-        return the :class:`DiskFullError` to raise; otherwise None."""
-        if room >= self.reserve_bytes / 2 or self.low_space:
-            return None
-        self.low_space = True
-        return DiskFullError(f"{self.path}: disk full (less than {self.reserve_bytes / 2e6:.1f} MB left for "
-                             f"the file): recording stopped")
-
-    def _make_room(self, room: float) -> float:
-        """Shrink the reserve file when less than ROOM_PER_WRITE_BYTES is free; returns the free space.
-
-        Freed just before it is used, so another process that is filling the disk (and got
-        "disk full" itself) has stopped and does not take it."""
-        if room >= ROOM_PER_WRITE_BYTES or not self._reserve_left:
-            return room
-        self._reserve_left = max(0, self._reserve_left - 2 * ROOM_PER_WRITE_BYTES)
-        try:
-            if self._reserve_left:
-                os.truncate(self.reserve_path, self._reserve_left)
-            else:
-                self._release_reserve()
-        except OSError:
-            self._reserve_left = 0
-        return headroom_bytes(self.path, self._folder)
 
     def _facts_of(self, ds: h5py.Dataset) -> tuple[str, int, int, tuple, bool]:
         """:func:`_facts` of one of the file's datasets (asked of h5py once)."""
@@ -355,7 +261,7 @@ class SessionRecorder:
     def _fail(self, exc: Exception) -> None:
         self.poisoned = True
         _POISONED.append(self.f)
-        self._release_reserve()
+        self.reserve.release()
         raise RecorderError(f"{self.path}: write failed: {_hdf5_cause(exc)}") from None
 
     def flush(self, force: bool = True) -> None:
@@ -384,10 +290,10 @@ class SessionRecorder:
         :class:`DiskFullError` (the session aborts with "disk full")."""
         if not self.reserve_bytes or self.poisoned or self.closed or self.dropped_writes:
             return
-        room = headroom_bytes(self.path, self._folder)
-        self._pending_full = self._pending_full or self._low_space_crossed(room)
+        room = self.reserve.room()
+        self._pending_full = self._pending_full or self.reserve.crossed(room)
         if self.low_space:
-            self._make_room(room)
+            self.reserve.make_room(room)
 
     def _write(self, pairs: list, start: int) -> None:
         if self.io_hook is not None:
@@ -454,7 +360,7 @@ class SessionRecorder:
         if self.closed:
             return
         self.closed = True
-        self._release_reserve()  # its space is for the final status
+        self.reserve.release()  # its space is for the final status
         if not self.poisoned:
             try:
                 self._write_out()
