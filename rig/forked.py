@@ -23,6 +23,13 @@ def can_fork() -> bool:
     return hasattr(os, "fork") and (os.cpu_count() or 1) > 1 and threading.active_count() == 1
 
 
+#: signals held while forking: their Python handlers would otherwise run inside the interpreter's
+#: at-fork callbacks (logging's lock release, ...), where the exception a handler raises to stop
+#: the work (KeyboardInterrupt) is printed and ignored, and the work goes on
+HELD_ACROSS_FORK = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                         if hasattr(signal, name))
+
+
 def in_two_processes(here: Callable[[], object], there: Callable[[], None], what: str,
                      parallel: bool = True) -> object:
     """Run ``there`` in a forked child while ``here`` runs in this process; returns what
@@ -34,8 +41,14 @@ def in_two_processes(here: Callable[[], object], there: Callable[[], None], what
     read_end, write_end = os.pipe()
     sys.stdout.flush()
     sys.stderr.flush()
-    pid = os.fork()
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_ACROSS_FORK)  # given back once the child is known
+    try:
+        pid = os.fork()
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        raise
     if pid == 0:  # the child: its part, then leave without running the parent's exit handlers
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         os.close(read_end)
         code = 0
         try:
@@ -48,6 +61,7 @@ def in_two_processes(here: Callable[[], object], there: Callable[[], None], what
     os.close(write_end)
     reaped = False
     try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a signal held meanwhile is handled here: the child is killed
         result = here()
         with os.fdopen(read_end, "rb") as errors:
             read_end = None
