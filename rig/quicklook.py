@@ -151,25 +151,21 @@ class QuickLook:
 
 
 def warm() -> None:
-    """Import and set up what the analysis needs, before the data exists."""
-    import h5py  # noqa: F401
+    """Import and set up what the analysis needs, before the data exists: the analysis and its
+    exports here, matplotlib, the PDF backend and the report modules in
+    :func:`rig.report_pages.warm` (its figures without the sample drawing: this warm-up, not the
+    session, is the longer of the two on the default run)."""
     import scipy.signal  # noqa: F401
 
     import rig.analyze_session  # noqa: F401
     import rig.exports  # noqa: F401
-    import rig.report  # noqa: F401
-    import rig.report_pages as pages
-    from rig.mpl import pyplot
+    from rig.report_pages import warm as warm_pages
 
-    pyplot()
     try:
         import pyuff  # noqa: F401 - the UFF exports
     except ImportError:
         pass
-    import matplotlib.backends.backend_pdf  # noqa: F401
-    warm_pages = getattr(pages, "warm", None)
-    if warm_pages is not None:
-        warm_pages(draw=False)
+    warm_pages(draw=False)
 
 
 def _stop_on_sigterm(_signum, _frame):

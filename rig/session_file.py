@@ -126,17 +126,17 @@ class SessionFile:
         sens = self.sensitivity[cols]
         all_cols = cols == list(range(ai.shape[1]))
         end = self.n_samples if stop is None else min(int(stop), self.n_samples)
-        for start in range(max(int(start), 0), end, rows):
-            stop = min(start + rows, end)
+        for a in range(max(int(start), 0), end, rows):
+            b = min(a + rows, end)
             try:
-                raw = ai[start:stop] if all_cols or len(cols) > 1 else ai[start:stop, cols[0]][:, None]
+                raw = ai[a:b] if all_cols or len(cols) > 1 else ai[a:b, cols[0]][:, None]
             except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage
-                raise SessionFileError(f"{self.path}: cannot read /ai rows {start}-{stop} "
+                raise SessionFileError(f"{self.path}: cannot read /ai rows {a}-{b} "
                                        f"({type(exc).__name__}: {str(exc)[:100]})") from None
             block = np.asarray(raw, dtype=float)
             if not all_cols and block.shape[1] != len(cols):
                 block = block[:, cols]
-            yield start, block / sens
+            yield a, block / sens
 
     def json_attr(self, key: str, default=None):
         raw = self.attrs.get(key)
