@@ -21,7 +21,9 @@ writes dropped by the disk guard shorten the file. Those counts are reported too
 Baseline: the samples expected (target: 0 lost).
 
 Details: per-block CPU and wall time of each stage (:mod:`bench.stage_timing`), the recorder
-queue's and live bus's largest depth (sampled every 20 ms), the flushes, the process's CPU
+queue's and live bus's largest depth (sampled every 20 ms), the flushes, how far the input fell
+behind the device at most (``max_input_lag_s``: the output's lead counts from the device's play
+position, :mod:`rig.play_clock`, so a late input thread no longer starves it), the process's CPU
 share (of one core) over the session and the load average.
 """
 from __future__ import annotations
@@ -41,7 +43,7 @@ FIGURE = "16 inputs at 10 kHz, --realtime, live view and random control: samples
 RIG = ROOT / "examples" / "sim-rig-16ch.toml"
 SESSION = ROOT / "examples" / "control-16ch-10khz.toml"
 START_AFTER_MS = 1500  # the operator presses Start once the window has been drawn
-LOSS_KINDS = ("underrun", "overrun", "write-error", "disk-full", "device-lost", "timeout")
+LOSS_KINDS = ("underrun", "overrun", "input-lag", "write-error", "disk-full", "device-lost", "timeout")
 
 
 def _count_finite_rows(path: Path, n: int) -> int:
@@ -132,7 +134,8 @@ def session_at_scale(duration_s: float, out: Path, gui: bool = True, control: bo
             "queue_capacity": runner._rec_q.maxsize if runner else None, "max_bus": state["max_bus"],
             "flushes": getattr(result.recorder, "n_flushes", None), "wall_s": wall, "cpu_s": cpu_s, "main_cpu_s": main_cpu_s,
             "stages": times.per_block_ms(n_blocks), "machinery_cpu_s": times.machinery_cpu_s(),
-            "n_blocks": n_blocks, "file_mb": out.stat().st_size / 1e6, "controlled": hasattr(prepared.excitation, "plan")}
+            "n_blocks": n_blocks, "file_mb": out.stat().st_size / 1e6,
+            "max_input_lag_s": (runner.max_input_lag_seen / cfg.session.sample_rate_hz) if runner else None, "controlled": hasattr(prepared.excitation, "plan")}
 
 
 def _run_with_gui(prepared, hook):
@@ -174,7 +177,8 @@ def run(quick: bool = False) -> list[dict]:
              f"{'random control' if res['controlled'] else 'open loop'}, live view (Qt offscreen); status "
              f"{res['status']}{': ' + res['abort_reason'] if res['abort_reason'] else ''}; {res['n_recorded']} of "
              f"{res['expected']} samples recorded; recorder queue max {res['max_queue']}/{res['queue_capacity']}, "
-             f"live bus max {res['max_bus']} (dropped {res['bus_dropped']} display blocks); session machinery "
+             f"live bus max {res['max_bus']} (dropped {res['bus_dropped']} display blocks); the input at most "
+             f"{res['max_input_lag_s']:.2f} s behind the device; session machinery "
              f"{machinery_ms:.2f} ms CPU per {1e3 * cfg.session.block_size / fs:g} ms block; process CPU "
              f"{100 * res['cpu_s'] / res['wall_s']:.0f} % of one core (the live view's main thread "
              f"{100 * res['main_cpu_s'] / res['wall_s']:.0f} %); load {load0:.1f} -> {load1:.1f}")
@@ -191,7 +195,7 @@ def run(quick: bool = False) -> list[dict]:
                    runner_dropped_blocks=res["dropped_blocks"], recorder_dropped_writes=res["recorder_dropped_writes"],
                    live_bus_dropped_blocks=res["bus_dropped"], max_queue_depth=res["max_queue"],
                    queue_capacity=res["queue_capacity"], max_live_bus_depth=res["max_bus"],
-                   recorder_flushes=res["flushes"], wall_s=res["wall_s"], process_cpu_s=res["cpu_s"],
+                   recorder_flushes=res["flushes"], max_input_lag_s=res["max_input_lag_s"], wall_s=res["wall_s"], process_cpu_s=res["cpu_s"],
                    cpu_share_of_one_core=res["cpu_s"] / res["wall_s"],
                    main_thread_cpu_share=res["main_cpu_s"] / res["wall_s"], machinery_cpu_ms_per_block=machinery_ms,
                    stages_per_block=stages, file_mb=res["file_mb"], controlled=res["controlled"],

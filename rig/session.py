@@ -6,7 +6,9 @@ States (docs/safety.md)::
                  \\________ any fault, limit or interrupt ______/-> aborted
 
 The output thread streams drive blocks to ``backend.ao`` no more than ``lead_blocks`` ahead
-of what the input has read back (what the device has played), so that an abort can bring
+of what the device has played (on the virtual clock: what the input has read back; in real time:
+:class:`rig.play_clock.PlayClock`'s estimate from the reads, so that a late input thread does not
+starve the device; an input more than ``max_input_lag_s`` behind aborts), so that an abort can bring
 the drive to zero within ``ramp_down_max_s`` of being requested (on the virtual clock, once the lead
 is full, it waits for two free blocks and writes both: half the thread wake-ups, never more lead);
 it synthesises the next block while it waits for that block's slot (a slow block of the drive
@@ -42,6 +44,7 @@ from drivers.interfaces import Backend, DaqError, DeviceLostError, InputOverrunE
 from rig.blas import one_blas_thread
 from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
 from rig.health import HealthMonitor
+from rig.play_clock import PlayClock
 from drivers.registry import is_simulated
 from rig.recorder import DiskFullError, RecorderError, SessionRecorder
 from rig.record_queue import RecordQueue
@@ -113,7 +116,8 @@ class SessionRunner:
                  sample_rate_hz: float, block_size: int, ramp_s: float, ramp_down_max_s: float,
                  limits: list[ChannelLimit], live_bus: LiveBus | None = None, queue_blocks: int = 64,
                  realtime: bool | None = None, lead_blocks: int = 3, rms_window_s: float = 1.0,
-                 stuck_window_s: float = 0.5, queue_wait_s: float = 0.05, abort_drain_s: float | None = None):
+                 stuck_window_s: float = 0.5, queue_wait_s: float = 0.05, abort_drain_s: float | None = None,
+                 max_input_lag_s: float = 1.0):
         self.backend, self.recorder, self.excitation = backend, recorder, excitation
         self.n_samples, self.fs, self.block = int(n_samples), float(sample_rate_hz), int(block_size)
         self.ramp_samples = int(round(ramp_s * self.fs))
@@ -131,6 +135,11 @@ class SessionRunner:
         self._refill_two = not realtime and int(lead_blocks) >= 3
         self._refill_samples = self.lead_samples - (2 if self._refill_two else 1) * self.block
         self.queue_wait_s = float(queue_wait_s) if realtime else 600.0
+        # Real time: the device plays on while the input is late; the lead counts from its estimated
+        # play position, and an input further behind than this aborts (the limits would act on old data)
+        self.clock = PlayClock(self.fs) if realtime else None
+        self.max_input_lag_samples = int(round(float(max_input_lag_s) * self.fs))
+        self.max_input_lag_seen = 0  # samples: the largest lag of the input behind the play position
         self.state = State.IDLE
         self.written = 0  # drive samples handed to the output
         self.acquired = 0  # input samples read (the device has played this far)
@@ -139,7 +148,8 @@ class SessionRunner:
         self._level_lock = threading.Lock()
         self._abort_reason: str | None = None
         self._abort_kind = ""
-        self._abort_sample = 0
+        self._abort_sample = 0  # input samples read when the abort was requested (its /events time)
+        self._abort_played = 0  # samples played then, at least (the ramp's budget counts from here)
         self._abort_lock = threading.RLock()
         self._progress = threading.Condition()  # an RLock inside: safe from the signal handler
         self._rec_q = RecordQueue(max(4, int(queue_blocks)))  # wakes the recorder once per few items
@@ -185,6 +195,7 @@ class SessionRunner:
         with self._abort_lock:
             if self._abort_reason is None:
                 self._abort_reason, self._abort_kind, self._abort_sample = reason, kind, self.acquired
+                self._abort_played = self.played()
         if kind in IMMEDIATE_OFF_KINDS:
             self._amplifier_off(f"{kind}: the drive cannot be ramped, amplifier disabled at once")
         with self._progress:
@@ -234,6 +245,7 @@ class SessionRunner:
         with self._abort_lock:  # the session cannot count as completed; the reason names the failure
             if self._abort_reason is None:
                 self._abort_reason, self._abort_kind, self._abort_sample = self.amplifier_error, "amplifier", self.acquired
+                self._abort_played = self.played()
             else:
                 self._abort_reason = f"{self._abort_reason}; {self.amplifier_error}"
 
@@ -271,7 +283,7 @@ class SessionRunner:
     # -- threads --------------------------------------------------------------------------
     def _start_abort_ramp(self, pos: int) -> int:
         """Ramp from ``pos`` so the drive is zero ``ramp_down_max_s`` after the request; returns the end."""
-        queued = max(0, pos - self._abort_sample)  # played at the old level after the request, at most
+        queued = max(0, pos - self._abort_played)  # played at the old level after the request, at most
         n = self.ramp_down_samples - queued
         n = max(n, min(self.block, self.ramp_down_samples) // 2, 2)
         tail = min(ZERO_TAIL_SAMPLES, n // 4)  # a few exact zeros after the ramp: the D/A settles at 0 V
@@ -293,9 +305,9 @@ class SessionRunner:
                         while (pos - self.acquired > self._refill_samples and not self.aborting
                                and not self._input_done):
                             self._progress.wait(0.2)
-                    while (pos - self.acquired >= self.lead_samples and not self.aborting
+                    while (pos - self.played() >= self.lead_samples and not self.aborting
                            and not self._input_done):
-                        self._progress.wait(0.2)
+                        self._progress.wait(self._slot_wait_s(pos))
                 if self.aborting and self._ramp_end is None:
                     if self._abort_kind in IMMEDIATE_OFF_KINDS:
                         self._log_abort()
@@ -361,7 +373,7 @@ class SessionRunner:
                     self.request_abort(f"input: {exc}", exc.kind)
                     record = False
                     pos += n
-                    self._advance(pos)
+                    self._advance(pos, read=False)
                     continue
                 except DaqError as exc:
                     self.request_abort(f"input: {exc}", exc.kind)
@@ -389,7 +401,27 @@ class SessionRunner:
                     self._threads_done.set()
                 self._progress.notify_all()
 
-    def _advance(self, pos: int) -> None:
+    def played(self) -> int:
+        """Samples the device has played at least: read back, or in real time the clock's estimate."""
+        if self.clock is None:
+            return self.acquired
+        return max(self.acquired, self.clock.played(time.monotonic()))
+
+    def _slot_wait_s(self, pos: int) -> float:
+        """How long the output sleeps before it looks again for a free slot for the block at ``pos``."""
+        until = None if self.clock is None else self.clock.seconds_until(pos - self.lead_samples + 1, time.monotonic())
+        return 0.2 if until is None else min(0.2, max(0.002, until))
+
+    def _advance(self, pos: int, read: bool = True) -> None:
+        if self.clock is not None and read:
+            self.clock.note_read(pos, time.monotonic())
+            lag = self.clock.played(time.monotonic()) - pos
+            if lag > self.max_input_lag_seen:
+                self.max_input_lag_seen = lag
+            if lag > self.max_input_lag_samples and not self.aborting:
+                self.request_abort(f"input: {lag / self.fs:.2f} s behind the device (the limit is "
+                                   f"{self.max_input_lag_samples / self.fs:g} s): the safety checks would act "
+                                   "on old samples", "input-lag")
         with self._progress:
             self.acquired = pos
             if not self._refill_two or self.written - pos <= self._refill_samples:  # else the output sleeps on

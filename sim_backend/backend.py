@@ -6,8 +6,10 @@ the analog input consumes it sample for sample, converts the held volts into sha
 forces, advances the twin plant by exact ZOH (:mod:`sim_backend.plant`) and returns the
 accelerometer voltages (sensitivity, noise floor, range clipping, ADC resolution) and
 the loopback of the drive. Virtual clock by default (as fast as it can); with
-``spec.realtime`` the input returns each block no earlier than its wall-clock time and an
-empty output buffer at that moment is an underrun, as on hardware.
+``spec.realtime`` the D/A plays by the wall clock from the input's start (the output buffer
+frees its room as it plays, whether or not the input has read the samples back yet), the input
+returns each block no earlier than its wall-clock time, and an output buffer played empty is an
+underrun, as on hardware.
 
 Backend options (``[backend.sim]`` in the rig config): ``noise_v_rms`` (default 2e-5),
 ``resolution_bits`` (16), ``output_buffer_s`` (0.5), ``fidelity`` ("model", the code default:
@@ -174,11 +176,16 @@ class SimRig:
             time.sleep(stall)
         with self.cond:
             deadline = time.monotonic() + timeout_s
-            while self.fifo_samples > 0 and self.fifo_samples + len(volts) > self.capacity and not self.lost:
+            while not self.lost:
+                queued = self._unplayed()
+                if queued == 0 or queued + len(volts) <= self.capacity:
+                    break
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise DaqTimeoutError("simulated rig: output buffer full (input not being read)")
-                self.cond.wait(remaining)
+                # real time: the D/A frees room by the wall clock; else only a read does
+                self.cond.wait(min(remaining, (queued + len(volts) - self.capacity) / self.fs + 0.001)
+                               if self._plays_by_clock() else remaining)
             if self.lost:
                 raise DeviceLostError("simulated rig: device lost (USB disconnected)")
             self._check_dry()
@@ -189,6 +196,17 @@ class SimRig:
             self.fifo.append(volts.copy())
             self.fifo_samples += len(volts)
             self.cond.notify_all()
+
+    def _plays_by_clock(self) -> bool:
+        return bool(self.spec.realtime and self.running and not self._rearm)
+
+    def _unplayed(self) -> int:
+        """Samples written and not yet played: in real time the D/A plays by the wall clock whether or
+        not the input has read them back; on the virtual clock a sample plays when it is read."""
+        if not self._plays_by_clock():
+            return self.fifo_samples
+        due = int((time.monotonic() - self.t0) * self.fs)
+        return max(0, self.consumed + self.fifo_samples - max(due, self.consumed))
 
     def _check_dry(self) -> None:
         """Real time: the D/A plays by the wall clock; if it has run past everything written, the
