@@ -148,8 +148,7 @@ class SessionRunner:
         self._level_lock = threading.Lock()
         self._abort_reason: str | None = None
         self._abort_kind = ""
-        self._abort_sample = 0  # input samples read when the abort was requested (its /events time)
-        self._abort_played = 0  # samples played then, at least (the ramp's budget counts from here)
+        self._abort_sample = 0  # samples played (at least) when the abort was requested: its /events time
         self._abort_lock = threading.RLock()
         self._progress = threading.Condition()  # an RLock inside: safe from the signal handler
         self._rec_q = RecordQueue(max(4, int(queue_blocks)))  # wakes the recorder once per few items
@@ -194,8 +193,7 @@ class SessionRunner:
         """Ask for a ramp-down to zero and an aborted session (thread- and signal-safe)."""
         with self._abort_lock:
             if self._abort_reason is None:
-                self._abort_reason, self._abort_kind, self._abort_sample = reason, kind, self.acquired
-                self._abort_played = self.played()
+                self._abort_reason, self._abort_kind, self._abort_sample = reason, kind, self.played()
         if kind in IMMEDIATE_OFF_KINDS:
             self._amplifier_off(f"{kind}: the drive cannot be ramped, amplifier disabled at once")
         with self._progress:
@@ -244,8 +242,7 @@ class SessionRunner:
         self._event(self.acquired, "amplifier", self.amplifier_error)
         with self._abort_lock:  # the session cannot count as completed; the reason names the failure
             if self._abort_reason is None:
-                self._abort_reason, self._abort_kind, self._abort_sample = self.amplifier_error, "amplifier", self.acquired
-                self._abort_played = self.played()
+                self._abort_reason, self._abort_kind, self._abort_sample = self.amplifier_error, "amplifier", self.played()
             else:
                 self._abort_reason = f"{self._abort_reason}; {self.amplifier_error}"
 
@@ -283,7 +280,7 @@ class SessionRunner:
     # -- threads --------------------------------------------------------------------------
     def _start_abort_ramp(self, pos: int) -> int:
         """Ramp from ``pos`` so the drive is zero ``ramp_down_max_s`` after the request; returns the end."""
-        queued = max(0, pos - self._abort_played)  # played at the old level after the request, at most
+        queued = max(0, pos - self._abort_sample)  # played at the old level after the request, at most
         n = self.ramp_down_samples - queued
         n = max(n, min(self.block, self.ramp_down_samples) // 2, 2)
         tail = min(ZERO_TAIL_SAMPLES, n // 4)  # a few exact zeros after the ramp: the D/A settles at 0 V
