@@ -110,7 +110,9 @@ class SessionRunner:
 
     ``realtime``: the backend plays by a wall clock (hardware, or the simulated rig with
     ``--realtime``); None = ask the backend. Then a recorder queue full for ``queue_wait_s``
-    ends the session; on the virtual clock the disk only slows the session down."""
+    ends the session, the output's lead counts from the play position :attr:`clock` estimates,
+    and an input more than ``max_input_lag_s`` behind it ends the session (``input-lag``); on
+    the virtual clock the disk only slows the session down."""
 
     def __init__(self, backend: Backend, recorder: SessionRecorder, excitation, n_samples: int,
                  sample_rate_hz: float, block_size: int, ramp_s: float, ramp_down_max_s: float,
