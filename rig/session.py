@@ -31,12 +31,9 @@ output device cannot be ramped: the amplifier is disabled at once (docs/safety.m
 from __future__ import annotations
 
 import dataclasses
-import enum
-import queue
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,63 +43,16 @@ from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
 from rig.health import HealthMonitor
 from rig.play_clock import PlayClock
 from drivers.registry import is_simulated
-from rig.recorder import DiskFullError, RecorderError, SessionRecorder
+from rig.recorder import SessionRecorder
 from rig.record_queue import RecordQueue
+from rig.recorder_thread import RecorderThread
+from rig.session_types import LiveBus, SessionResult, State  # noqa: F401 - re-exported
 from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_block
 
 IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
 ZERO_TAIL_SAMPLES = 50
 
-class State(str, enum.Enum):
-    IDLE = "idle"
-    PRETEST = "pretest"
-    RAMP_UP = "ramp-up"
-    RUN = "run"
-    RAMP_DOWN = "ramp-down"
-    DONE = "done"
-    ABORTED = "aborted"
-
-
-@dataclass
-class SessionResult:
-    status: str  # "completed" | "aborted"
-    abort_reason: str
-    n_samples: int
-    wall_s: float
-    events: list = field(default_factory=list)
-    abort_kind: str = ""
-    ramp_end_sample: int | None = None  # last commanded sample + 1 after an abort ramp
-    recorder: object = None  # set by rig.runner.run_prepared
-    amplifier_error: str = ""  # the amplifier could not be confirmed off: the operator must act
-
-
-class LiveBus:
-    """Bounded ring buffer from the input thread to a viewer; never blocks the producer.
-
-    ``push`` appends ``(start_sample, block)``; when full the oldest entry is dropped and
-    counted in ``dropped``. ``drain`` returns and removes everything queued."""
-
-    def __init__(self, max_blocks: int = 256):
-        from collections import deque
-
-        self._q = deque(maxlen=max_blocks)
-        self._lock = threading.Lock()
-        self.dropped = 0
-
-    def push(self, start: int, block: np.ndarray) -> None:
-        with self._lock:
-            if len(self._q) == self._q.maxlen:
-                self.dropped += 1
-            self._q.append((start, block))
-
-    def drain(self) -> list:
-        with self._lock:
-            items = list(self._q)
-            self._q.clear()
-        return items
-
-
-class SessionRunner:
+class SessionRunner(RecorderThread):
     """Runs one session; see the module docstring. ``excitation.block(start, n)`` returns
     ``(z0 (n, 2), volts (n, 2))``; ``limits``: one :class:`ChannelLimit` per input channel.
     If the excitation has ``feedback(start, volts)`` it is called with every acquired block
@@ -456,59 +406,6 @@ class SessionRunner:
             self._event(pos + n, kind, detail)
             self.request_abort(detail, kind)
 
-    def _put(self, item) -> None:
-        if not self._record_data:
-            return
-        try:
-            self._rec_q.put(item, timeout=self.queue_wait_s)
-        except queue.Full:
-            self._record_data = False  # no hole in the file: it ends where it is contiguous
-            self.request_abort(f"{self.recorder.path}: recorder cannot keep up (queue full for "
-                               f"{self.queue_wait_s:g} s: disk too slow)", "write-error")
-
-    def _flush_events(self, failed: bool) -> bool:
-        with self._events_lock:
-            pending, self._pending_events = self._pending_events, []
-        for ev in pending:
-            if failed:
-                break
-            try:
-                self.recorder.event(*ev)
-            except RecorderError as exc:
-                failed = True
-                self.request_abort(str(exc), "write-error")
-        return failed
-
-    def _record_loop(self) -> None:
-        failed = False
-        while True:
-            try:
-                item = self._rec_q.get(timeout=0.2)
-            except queue.Empty:
-                failed = self._flush_events(failed)
-                continue
-            if item is None:
-                self._flush_events(failed)
-                return
-            if not failed and self._drain_deadline is not None and time.monotonic() > self._drain_deadline:
-                self.dropped_blocks += 1  # aborting and past the drain deadline: leave the rest unwritten
-                continue  # (the file ends where it is contiguous: n_samples_recorded)
-            if not failed:
-                try:
-                    if item[0] == "in":
-                        self.recorder.write_input(item[1], item[2])
-                    else:
-                        self.recorder.write_output(item[1], item[2], item[3])
-                except DiskFullError as exc:  # the recorder keeps the ramp-down within its reserve
-                    self.request_abort(str(exc), "disk-full")
-                except RecorderError as exc:
-                    failed = True
-                    self.request_abort(str(exc), "write-error")
-                except Exception as exc:  # noqa: BLE001
-                    failed = True
-                    self.request_abort(f"recorder failed: {type(exc).__name__}: {exc}", "write-error")
-            failed = self._flush_events(failed)
-
     # -- main ----------------------------------------------------------------------------------
     def run(self, install_signal_handlers: bool = True) -> SessionResult:
         """Run the session to its end (see the module docstring); BLAS on one thread meanwhile
@@ -578,20 +475,6 @@ class SessionRunner:
                 signal.signal(sig, handler)
         return SessionResult(status, self._abort_reason or "", end, time.monotonic() - t_wall, list(self.events),
                              self._abort_kind, self._ramp_end, amplifier_error=self.amplifier_error)
-
-    def _finish_recorder(self, thread: threading.Thread) -> None:
-        """Hand the end marker to the recorder and wait for it. After an abort the recorder gets
-        ``abort_drain_s`` more for its backlog, then drops it (bounded drain); a completed
-        session is written to its end."""
-        if self.aborting:
-            self._drain_deadline = time.monotonic() + self.abort_drain_s
-        while thread.is_alive():
-            try:
-                self._rec_q.put(None, timeout=0.05)
-                break
-            except queue.Full:  # past the deadline the recorder empties the queue quickly
-                pass
-        thread.join(120.0)  # at most one write still in the file system: never close under it
 
     def _on_signal(self, signum, _frame) -> None:
         name = signal.Signals(signum).name

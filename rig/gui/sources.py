@@ -1,7 +1,7 @@
 """Where the live view's blocks come from (no Qt).
 
 - :class:`BusSource`: a running session in this process; drains the bounded
-  :class:`rig.session.LiveBus` (the input thread never waits for the viewer: the bus drops
+  :class:`rig.session_types.LiveBus` (the input thread never waits for the viewer: the bus drops
   its oldest block when full and counts it).
 - :class:`FileSource`: a session file, checked like ``rig analyze`` checks it (libhdf5 walks
   it in a child process first, then :func:`rig.session_file._validate`), opened read-only
