@@ -56,11 +56,19 @@ def weighting_response(frequency_hz: np.ndarray, kind: str = "b", variant: str =
     return np.where(f > 0, total, 0.0)
 
 
+def weighting_power(frequency_hz: np.ndarray, kind: str = "b", variant: str = "iso2631") -> np.ndarray:
+    """``|W(f)|^2``, shape of ``frequency_hz`` (what :func:`weighted_rms_from_psd` integrates with)."""
+    return np.abs(weighting_response(np.asarray(frequency_hz, dtype=float), kind, variant)) ** 2
+
+
 def weighted_rms_from_psd(frequency_hz: np.ndarray, psd: np.ndarray, kind: str = "b",
-                          variant: str = "iso2631") -> float:
-    """``a_w = sqrt(integral |W|^2 G_a df)`` from a one-sided acceleration PSD (m^2/s^4/Hz)."""
+                          variant: str = "iso2631", power: np.ndarray | None = None) -> float:
+    """``a_w = sqrt(integral |W|^2 G_a df)`` from a one-sided acceleration PSD (m^2/s^4/Hz).
+
+    ``power``: :func:`weighting_power` of the same grid, kind and variant, when the caller
+    evaluates many PSDs on one grid (computed here otherwise; the result is the same)."""
     f = np.asarray(frequency_hz, dtype=float)
-    w2 = np.abs(weighting_response(f, kind, variant)) ** 2
+    w2 = weighting_power(f, kind, variant) if power is None else power
     return float(np.sqrt(np.trapezoid(w2 * np.asarray(psd), f)))
 
 

@@ -20,10 +20,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from analysis.comfort import weighted_rms_from_psd
+from analysis.comfort import weighted_rms_from_psd, weighting_power
 from analysis.fullscale_model import STATIONS, FullScaleModel, FullScaleOptions, cached_model
 from analysis.traction_rod import SIGMA_LIMIT_M, RodLaw
 from signals.fra import cross_level_psd, temporal_psd, vertical_temporal_psd
+
+
+#: frequencies per block of the open-loop solve (a (256, 25, 25) complex block is 2.6 MB)
+FREQUENCY_BLOCK = 256
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,16 @@ class OpenLoop:
     rod_u: np.ndarray
     rod_r: np.ndarray
     stations: tuple[str, ...]
+    #: what :func:`evaluate` derives from the grid alone, kept for the next call (the speed's
+    #: excitation, per model; the weighting's |W|^2): a sweep evaluates one grid hundreds of times
+    memo: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def remembered(self, key, model, compute):
+        """``compute()`` once per ``key`` and model (the model is held and compared by identity)."""
+        hit = self.memo.get(key)
+        if hit is None or hit[0] is not model:
+            hit = self.memo[key] = (model, compute())
+        return hit[1]
 
 
 def open_loop(model: FullScaleModel, frequency_hz: np.ndarray | None = None, stations=STATIONS,
@@ -46,13 +60,27 @@ def open_loop(model: FullScaleModel, frequency_hz: np.ndarray | None = None, sta
     """Solve the rod-free model for rail inputs and rod tensions. ``method``: "batched" (one
     stacked ``numpy.linalg.solve``) or "loop" (one solve per frequency; the reference for benchmarks)."""
     f = model.options.frequency_grid_hz() if frequency_hz is None else np.asarray(frequency_hz, dtype=float)
+    if method not in ("batched", "loop"):
+        raise ValueError(f"method must be 'batched' or 'loop', not {method!r}")
+    rows = np.concatenate([model.station_rows(stations), model.rod_rows])
+    # in blocks of frequencies: the same per-frequency arithmetic (bit-identical results) with
+    # the (n_f, n_dof, n_dof) temporaries kept small enough to stay in cache on long grids
+    Y = np.empty((len(f), len(rows), len(model.inputs) + 2), dtype=complex)
+    for start in range(0, len(f), FREQUENCY_BLOCK):
+        block = slice(start, start + FREQUENCY_BLOCK)
+        Y[block] = _open_loop_block(model, f[block], rows, method)
+    n_out, n_in = len(stations), len(model.inputs)
+    return OpenLoop(f, Y[:, :n_out, :n_in], Y[:, :n_out, n_in:], Y[:, n_out:, :n_in], Y[:, n_out:, n_in:],
+                    tuple(stations))
+
+
+def _open_loop_block(model: FullScaleModel, f: np.ndarray, rows: np.ndarray, method: str) -> np.ndarray:
+    """Output rows ``rows`` (n_out, n_dof) per rail input and per rod tension, (n_f, n_out, 8 + 2)."""
     am = model.open_loop
     w = 2 * np.pi * f[:, None, None]
     g = model.rod_force_rows
     rhs = np.concatenate([am.Ku[None] + 1j * w * am.Cu[None],
                           np.broadcast_to(-g.T[None], (len(f),) + g.T.shape)], axis=2)
-    if method not in ("batched", "loop"):
-        raise ValueError(f"method must be 'batched' or 'loop', not {method!r}")
     Z = am.dynamic_stiffness(f)
     if np.any(model.hysteretic):
         Z = Z + 1j * model.hysteretic[None]
@@ -62,11 +90,7 @@ def open_loop(model: FullScaleModel, frequency_hz: np.ndarray | None = None, sta
         X = np.empty(rhs.shape, dtype=complex)
         for i in range(len(f)):
             X[i] = np.linalg.solve(Z[i], rhs[i])
-    rows = np.concatenate([model.station_rows(stations), model.rod_rows])
-    Y = np.einsum("od,fdk->fok", rows, X)
-    n_out, n_in = len(stations), len(model.inputs)
-    return OpenLoop(f, Y[:, :n_out, :n_in], Y[:, :n_out, n_in:], Y[:, n_out:, :n_in], Y[:, n_out:, n_in:],
-                    tuple(stations))
+    return np.einsum("od,fdk->fok", rows, X)
 
 
 def close_rods(ol: OpenLoop, e: np.ndarray, k_rod: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,7 +169,7 @@ def _response(ol: OpenLoop, ex: Excitation, k: np.ndarray):
 def evaluate(ol: OpenLoop, model: FullScaleModel, speed_kmh: float, law: RodLaw, tol: float = 1e-4,
              max_iterations: int = 200) -> Evaluation:
     """Converged response at ``speed_kmh`` with the rod law ``law`` on both rods."""
-    ex = excitation(model, ol.frequency_hz, speed_kmh)
+    ex = ol.remembered(("excitation", float(speed_kmh)), model, lambda: excitation(model, ol.frequency_hz, speed_kmh))
     if not law.nonlinear:
         k = np.array([law.stiffness, law.stiffness])
         psd, sigma, rod_psd = _response(ol, ex, k)
@@ -167,7 +191,9 @@ def evaluate(ol: OpenLoop, model: FullScaleModel, speed_kmh: float, law: RodLaw,
             last_step = step
             history.append(k.tolist())
     o = model.options
-    a_w = {s: weighted_rms_from_psd(ol.frequency_hz, psd[:, i], "b", o.weighting_variant)
+    power = ol.remembered(("weighting", o.weighting_variant), None,
+                          lambda: weighting_power(ol.frequency_hz, "b", o.weighting_variant))
+    a_w = {s: weighted_rms_from_psd(ol.frequency_hz, psd[:, i], "b", o.weighting_variant, power)
            for i, s in enumerate(ol.stations)}
     return Evaluation(speed_kmh, law.describe(), ol.stations, ol.frequency_hz, psd, a_w, k.tolist(),
                       sigma.tolist(), iterations, converged,

@@ -167,8 +167,13 @@ def simulate(model: FullScaleModel, law: RodLaw, speed_kmh: float, duration_s: f
     G1r, G2r = G1[:, 8:] - G2[:, 8:], G2[:, 8:]
     Cd = ss.Cd
 
-    def residual(delta):
-        return law.force(delta) - kr * delta
+    pair_force = law.pair_force()  # on Python floats: bit-identical to law.force, far cheaper per step
+    k0, k1 = float(kr[0]), float(kr[1])
+
+    def residual(delta):  # f(delta) - k_ref delta on the two rods, (2,) -> (2,)
+        d0, d1 = delta.tolist()
+        f0, f1 = pair_force(d0, d1)
+        return np.array((f0 - k0 * d0, f1 - k1 * d1))
 
     n_steps = len(base)
     states = np.zeros((n_steps + 1, ss.A.shape[0]))

@@ -89,6 +89,42 @@ def guarded_rod_force(delta_m: np.ndarray, reading: str = "A", scale: float = 1.
     return rod_force(inside, reading, scale) + rod_tangent(inside, reading, scale) * (d - inside)
 
 
+def _horner(coefficients: tuple[float, ...], x: float) -> float:
+    """``np.polyval`` on one Python float: the same operations in the same order (bit-identical)."""
+    y = 0.0
+    for c in coefficients:
+        y = y * x + c
+    return y
+
+
+_ODD_T, _EVEN_T, _ODD_D_T, _EVEN_D_T = (tuple(float(c) for c in p) for p in (_ODD, _EVEN, _ODD_D, _EVEN_D))
+
+
+def scalar_guarded_rod_force(reading: str = "A", scale: float = 1.0, limit_m: float = DEFLECTION_LIMIT_M):
+    """:func:`guarded_rod_force` for a pair of Python floats ``(d0, d1)`` (m) -> ``(f0, f1)`` (N),
+    bit-identical to the array version (the same IEEE operations in the same order) and some 20
+    times faster on two rods, for the time integration's step loop."""
+    gain = scale * _factor(reading)
+
+    def force(d: float) -> float:
+        return gain * (_horner(_ODD_T, d) + abs(d) * _horner(_EVEN_T, d))
+
+    def tangent(d: float) -> float:
+        sign = float((d > 0) - (d < 0))
+        return gain * (_horner(_ODD_D_T, d) + sign * _horner(_EVEN_T, d) + abs(d) * _horner(_EVEN_D_T, d))
+
+    def continued(d: float) -> float:  # the array version's clip branch, element by element
+        inside = min(max(d, -limit_m), limit_m)
+        return force(inside) + tangent(inside) * (d - inside)
+
+    def pair(d0: float, d1: float) -> tuple[float, float]:
+        if abs(d0) <= limit_m and abs(d1) <= limit_m:
+            return force(d0), force(d1)
+        return continued(d0), continued(d1)
+
+    return pair
+
+
 def _abs_moment(p: int, sigma: float) -> float:
     """E|d|^p for a zero-mean Gaussian of rms sigma."""
     return sigma**p * 2 ** (p / 2) * gamma((p + 1) / 2) / sqrt(pi)
@@ -215,6 +251,23 @@ class RodLaw:
             return guarded_rod_force(delta_m, self.reading, self.scale)
         d = np.asarray(delta_m, dtype=float)
         return guarded_rod_force(mu + d, self.reading, self.scale) - self.preload_n
+
+    def pair_force(self):
+        """:meth:`force` for two Python floats: a function ``(d0, d1) -> (f0, f1)`` (m -> N),
+        bit-identical to ``force(np.array([d0, d1]))``; the mean deflection is solved once here."""
+        if not self.nonlinear:
+            k = self.stiffness
+            return lambda d0, d1: (k * d0, k * d1)
+        mu, preload = self.mean_deflection_m, self.preload_n
+        pair = scalar_guarded_rod_force(self.reading, self.scale)
+        if mu == 0.0:
+            return pair
+
+        def about_preload(d0: float, d1: float) -> tuple[float, float]:
+            f0, f1 = pair(mu + d0, mu + d1)
+            return f0 - preload, f1 - preload
+
+        return about_preload
 
     def describe(self) -> dict:
         if self.nonlinear:
