@@ -71,9 +71,33 @@ def _psd_curves(ev, f_max_hz=40.0) -> dict:
             **{s: ev.accel_psd[keep][::2, i].tolist() for i, s in enumerate(ev.stations)}}
 
 
-def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
-              progress=None) -> dict:
-    """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict."""
+#: the sections of ``reproduction.json`` that :mod:`analysis.reproduce_figures` draws
+FIGURE_SECTIONS = ("grid", "at_300kmh", "a_w_vs_speed", "wall_comparison", "no_yaw_damper_validation", "curves")
+
+
+@dataclass
+class FirstStage:
+    """What :func:`first_stage` computed: ``sections`` holds the JSON-ready sections so far
+    (every one of :data:`FIGURE_SECTIONS` among them); the rest is what :func:`second_stage` needs."""
+
+    quick: bool
+    options: FullScaleOptions
+    seed: int
+    plan: Plan
+    study: Study
+    say: object
+    t0: float
+    sections: dict
+
+    def figure_data(self) -> dict:
+        """The sections the figures draw (the same objects the final dict holds)."""
+        return {k: self.sections[k] for k in FIGURE_SECTIONS}
+
+
+def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+                progress=None) -> FirstStage:
+    """The study up to every section the figures draw: grid, optima, the Table 1 rod (EL and
+    time domain), the wall comparison, the no-yaw-damper validation and the PSD curves."""
     plan = QUICK_PLAN if quick else FULL_PLAN
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -117,46 +141,21 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
     wall_study = Study.build(wall_opts, stations=("front_bogie", "wall_front_bogie"))
     wall_grid = sweep(wall_study, [300.0], values)[0]
     say("wall comparison (cross-level on) done")
-
-    sens = sensitivity.run(plan.sensitivity, options, progress=say, combine=plan.combinations)
-    arg = reproduce_checks.argument(options, study.ol, study.model)
-    say(f"8-12 Hz share of the baseline mean square {100 * arg['bending_band']['share']:.1f} %")
-    op_points = reproduce_checks.operating_points(options, study.ol, study.model)
     no_yaw = reproduce_checks.no_yaw_validation(options, plan.no_yaw_td_duration_s, plan.no_yaw_td_warmup_s, seed)
     say("no-yaw-damper time-domain validation done")
-    n_mvz = reproduce_checks.n_mvz_five_minutes(options, (base_value, base_value), seed) \
-        if options.design_variable == "linear_kt" else None
-    fingerprint = reproduce_checks.fingerprint(options, plan.fingerprint_no_yaw)
-    say(f"fingerprint: rod factor {fingerprint['defaults']['factor']:.2f} puts the rod peak at 19.5 Hz")
 
-    model = study.model
-    return {
-        "format": "rig-reproduction", "format_version": 2, "quick": quick,
-        "assumptions": {"options": options.as_dict(), "parameters": FULL_SCALE.as_dict(),
-                        "dofs": list(model.dofs), "stations_m": model.describe()["stations_m"],
-                        "bending_mode_frequencies_hz": list(model.mode_frequencies_hz),
-                        "quantity": "a_w, W_b-weighted rms vertical floor acceleration (m/s^2) from the PSD",
-                        "track": f"FRA class {options.track_class}, k = {options.fra_k}, both rails "
-                                 + ("with independent cross-level" if options.cross_level else "identical"),
-                        "plan": {k: list(v) if isinstance(v, tuple) else v for k, v in plan.__dict__.items()}},
+    sections = {
         "grid": {"speeds_kmh": speeds, "design_variable": options.design_variable, "values": values.tolist(),
                  "stations": list(STATIONS), "a_w": grid.tolist(),
                  "a_w_layout": "a_w[speed][value][station] in m/s^2"},
         "at_300kmh": at_300, "at_300kmh_front_bogie": at_300_bogie, "at_250kmh": at_250,
         "a_w_vs_speed": {"speeds_kmh": speeds, **a_w_vs_speed},
-        "paper": PAPER,
         "nonlinear_rod": nl.summary(),
         "time_domain_validation": validation,
         "wall_comparison": {"speed_kmh": 300.0, "options_changed": {"cross_level": True},
                             "stations": ["front_bogie", "wall_front_bogie"], "values": values.tolist(),
                             "a_w": wall_grid.tolist()},
-        "sensitivity": sens,
-        "argument": arg,
-        "operating_points": op_points,
         "no_yaw_damper_validation": no_yaw,
-        "n_mvz_5min": n_mvz,
-        "fingerprint": fingerprint,
-        "doc_pointer": DOC_POINTER,
         "curves": {"baseline_300": _psd_curves(study.evaluation(base_value, 300.0)),
                    "optimum_300": _psd_curves(study.evaluation(at_300["kt_optimal"], 300.0)),
                    "baseline_250": _psd_curves(study.evaluation(base_value, 250.0)),
@@ -164,8 +163,61 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
                    "nonlinear_el_300": _psd_curves(nl),
                    "nonlinear_td_300": {"frequency_hz": f_td[td_keep].tolist(),
                                         **{s: p_td[td_keep, i].tolist() for i, s in enumerate(STATIONS)}}},
-        "elapsed_s": time.perf_counter() - t0,
     }
+    return FirstStage(quick, options, seed, plan, study, say, t0, sections)
+
+
+def second_stage(first: FirstStage) -> dict:
+    """The rest of the study (sensitivity, argument, operating points, N_MVz, fingerprint);
+    returns the whole JSON-ready dict of ``reproduction.json``."""
+    options, plan, seed, study, say = first.options, first.plan, first.seed, first.study, first.say
+    base_value = BASELINE_VALUE[options.design_variable]
+    sens = sensitivity.run(plan.sensitivity, options, progress=say, combine=plan.combinations)
+    arg = reproduce_checks.argument(options, study.ol, study.model)
+    say(f"8-12 Hz share of the baseline mean square {100 * arg['bending_band']['share']:.1f} %")
+    op_points = reproduce_checks.operating_points(options, study.ol, study.model)
+    n_mvz = reproduce_checks.n_mvz_five_minutes(options, (base_value, base_value), seed) \
+        if options.design_variable == "linear_kt" else None
+    fingerprint = reproduce_checks.fingerprint(options, plan.fingerprint_no_yaw)
+    say(f"fingerprint: rod factor {fingerprint['defaults']['factor']:.2f} puts the rod peak at 19.5 Hz")
+
+    model, sec = study.model, first.sections
+    return {
+        "format": "rig-reproduction", "format_version": 2, "quick": first.quick,
+        "assumptions": {"options": options.as_dict(), "parameters": FULL_SCALE.as_dict(),
+                        "dofs": list(model.dofs), "stations_m": model.describe()["stations_m"],
+                        "bending_mode_frequencies_hz": list(model.mode_frequencies_hz),
+                        "quantity": "a_w, W_b-weighted rms vertical floor acceleration (m/s^2) from the PSD",
+                        "track": f"FRA class {options.track_class}, k = {options.fra_k}, both rails "
+                                 + ("with independent cross-level" if options.cross_level else "identical"),
+                        "plan": {k: list(v) if isinstance(v, tuple) else v for k, v in plan.__dict__.items()}},
+        "grid": sec["grid"],
+        "at_300kmh": sec["at_300kmh"], "at_300kmh_front_bogie": sec["at_300kmh_front_bogie"],
+        "at_250kmh": sec["at_250kmh"],
+        "a_w_vs_speed": sec["a_w_vs_speed"],
+        "paper": PAPER,
+        "nonlinear_rod": sec["nonlinear_rod"],
+        "time_domain_validation": sec["time_domain_validation"],
+        "wall_comparison": sec["wall_comparison"],
+        "sensitivity": sens,
+        "argument": arg,
+        "operating_points": op_points,
+        "no_yaw_damper_validation": sec["no_yaw_damper_validation"],
+        "n_mvz_5min": n_mvz,
+        "fingerprint": fingerprint,
+        "doc_pointer": DOC_POINTER,
+        "curves": sec["curves"],
+        "elapsed_s": time.perf_counter() - first.t0,
+    }
+
+
+def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+              progress=None) -> dict:
+    """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict.
+
+    The two stages (:func:`first_stage`, :func:`second_stage`) one after the other; ``rig
+    reproduce`` draws the figures from the first while the second runs."""
+    return second_stage(first_stage(quick, options, seed, progress))
 
 
 def quick_study() -> dict:

@@ -110,10 +110,25 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_ABORTED
 
 
+#: set by :func:`exit_without_teardown`; read by :func:`entry` only (in-process callers of main are unaffected)
+_SKIP_TEARDOWN = False
+
+
+def exit_without_teardown() -> None:
+    """For a command whose files are all written and closed when it returns: :func:`entry` then
+    ends the process with ``os._exit`` after flushing stdout and stderr, skipping the
+    interpreter's teardown of scipy and matplotlib (0.5-1 s of CPU on this machine)."""
+    global _SKIP_TEARDOWN
+    _SKIP_TEARDOWN = True
+
+
 def entry() -> None:
     try:
         code = main()
         sys.stdout.flush()
+        if _SKIP_TEARDOWN:
+            sys.stderr.flush()
+            os._exit(code)
     except BrokenPipeError:
         # The reader went away (`rig excitation | head`): stop writing, say nothing, and keep
         # the interpreter's final flush from complaining about the closed pipe.

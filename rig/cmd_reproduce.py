@@ -38,6 +38,41 @@ def prepare_out_dir(out: str, overwrite: bool = False):
     return path
 
 
+def figures_beside(figure_data: dict, out, work):
+    """Draw the figures of ``figure_data`` into ``out`` while ``work()`` runs; returns what it returns.
+
+    The figures are drawn by a forked child from the first one on (:func:`rig.forked.in_two_processes`);
+    this process, once ``work`` is done, takes them from the last one back (:class:`rig.forked.Claims`),
+    so the two meet wherever the study's rest and the drawing even out. Without fork, one after
+    the other here. matplotlib is imported before the fork: the child inherits it."""
+    from analysis.reproduce_figures import FIGURES
+    from rig.forked import Claims, can_fork, in_two_processes
+
+    claims = None
+    if can_fork():
+        try:
+            claims = Claims(len(FIGURES))
+        except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
+            claims = None
+    if claims is None:
+        result = work()
+        for fn, name in FIGURES:
+            fn(figure_data, out / name)
+        return result
+
+    def draw(take) -> None:
+        while (k := take()) is not None:
+            fn, name = FIGURES[k]
+            fn(figure_data, out / name)
+
+    def here():
+        result = work()
+        draw(claims.take_back)
+        return result
+
+    return in_two_processes(here, lambda: draw(claims.take_front), f"figures in {out}")
+
+
 def write_json(path, data) -> None:
     """Write JSON atomically (temporary file, then rename): never a half-written file."""
     import json
@@ -53,7 +88,7 @@ def run(args) -> int:
     import sys
     import time
 
-    from analysis.reproduce import run_study
+    from analysis.reproduce import first_stage, second_stage
 
     out = prepare_out_dir(args.out, getattr(args, "overwrite", False))
     t0 = time.perf_counter()
@@ -66,16 +101,20 @@ def run(args) -> int:
             sys.stderr.flush()
 
     progress(f"reproduce ({'quick' if args.quick else 'full'}) -> {out}")
-    result = run_study(quick=args.quick, seed=args.seed, progress=progress)
-    write_json(out / "reproduction.json", result)
-    progress(f"wrote {out / 'reproduction.json'}")
-    if not args.no_figures:
-        from analysis.reproduce_figures import FIGURES, write_figures
-        from rig.forked import in_two_processes
+    first = first_stage(quick=args.quick, seed=args.seed, progress=progress)
 
-        # two figures here, three in a forked child (about equal halves of the drawing)
-        in_two_processes(lambda: write_figures(result, out, slice(0, 2)),
-                         lambda: write_figures(result, out, slice(2, None)), f"figures in {out}")
+    def rest_of_study() -> dict:
+        result = second_stage(first)
+        write_json(out / "reproduction.json", result)
+        progress(f"wrote {out / 'reproduction.json'}")
+        return result
+
+    if args.no_figures:
+        result = rest_of_study()
+    else:
+        from analysis.reproduce_figures import FIGURES
+
+        result = figures_beside(first.figure_data(), out, rest_of_study)
         for p in (out / name for _fn, name in FIGURES):
             progress(f"wrote {p}")
     h, paper = result["at_300kmh"], result["paper"]
@@ -87,4 +126,7 @@ def run(args) -> int:
     progress(f"largest improvement over {len(s['single']) + len(s['combinations'])} variants: "
              f"{s['largest_improvement']['improvement_pct']:.1f} % ({s['largest_improvement']['name']})")
     print(f"Why this differs from the paper: see {result['doc_pointer']}")
+    from rig.cli import exit_without_teardown
+
+    exit_without_teardown()  # every file is written and closed, the figure child reaped
     return 0
