@@ -144,7 +144,26 @@ class AssembledModel:
     def dynamic_stiffness(self, frequency_hz: np.ndarray) -> np.ndarray:
         """``K - w^2 M + i w C`` for each frequency; shape (n_f, n_dof, n_dof)."""
         w = 2 * np.pi * np.asarray(frequency_hz, dtype=float)[:, None, None]
-        return self.K[None] - w**2 * self.M[None] + 1j * w * self.C[None]
+        # the real and imaginary parts written directly, at a third of the cost: for f >= 0 the
+        # same bits as ``K - w^2 M + 1j w C``, whose complex products add only signed zeros
+        # (``0 C`` to the real part, ``+0`` to the imaginary part; kept, so that even -0 matches)
+        Z = np.empty((w.shape[0],) + self.K.shape, dtype=complex)
+        np.subtract(self.K, w**2 * self.M, out=Z.real)
+        Z.real += 0.0 * self.C
+        np.multiply(w, self.C, out=Z.imag)
+        Z.imag += 0.0
+        return Z
+
+    def input_stiffness(self, frequency_hz: np.ndarray) -> np.ndarray:
+        """``Ku + i w Cu`` for each frequency (generalised force per unit input displacement);
+        shape (n_f, n_dof, n_input). Written part by part as :meth:`dynamic_stiffness` (the same
+        bits as the complex expression for f >= 0)."""
+        w = 2 * np.pi * np.asarray(frequency_hz, dtype=float)[:, None, None]
+        G = np.empty((w.shape[0],) + self.Ku.shape, dtype=complex)
+        G.real = self.Ku + 0.0 * self.Cu
+        np.multiply(w, self.Cu, out=G.imag)
+        G.imag += 0.0
+        return G
 
     def receptance(self, frequency_hz: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """Displacement response per unit input: solve ``Z(f) X = rhs(f)``.
@@ -163,9 +182,7 @@ class AssembledModel:
 
     def input_receptance(self, frequency_hz: np.ndarray) -> np.ndarray:
         """DOF displacement per unit input displacement; (n_f, n_dof, n_input) complex."""
-        w = 2 * np.pi * np.asarray(frequency_hz, dtype=float)[:, None, None]
-        rhs = self.Ku[None] + 1j * w * self.Cu[None]
-        return self.receptance(frequency_hz, rhs)
+        return self.receptance(frequency_hz, self.input_stiffness(frequency_hz))
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray]:
         """First-order form for external forces: ``s' = A s + B f`` with ``s = [x, x']``.

@@ -77,10 +77,8 @@ def open_loop(model: FullScaleModel, frequency_hz: np.ndarray | None = None, sta
 def _open_loop_block(model: FullScaleModel, f: np.ndarray, rows: np.ndarray, method: str) -> np.ndarray:
     """Output rows ``rows`` (n_out, n_dof) per rail input and per rod tension, (n_f, n_out, 8 + 2)."""
     am = model.open_loop
-    w = 2 * np.pi * f[:, None, None]
     g = model.rod_force_rows
-    rhs = np.concatenate([am.Ku[None] + 1j * w * am.Cu[None],
-                          np.broadcast_to(-g.T[None], (len(f),) + g.T.shape)], axis=2)
+    rhs = np.concatenate([am.input_stiffness(f), np.broadcast_to(-g.T[None], (len(f),) + g.T.shape)], axis=2)
     Z = am.dynamic_stiffness(f)
     if np.any(model.hysteretic):
         Z = Z + 1j * model.hysteretic[None]
