@@ -23,7 +23,7 @@ def _psd_axes(ax, title):
     ax.set_ylabel("PSD of vertical acceleration (m²/s⁴/Hz)")
     ax.set_yscale("log")
     ax.set_xlim(0, 40)
-    ax.set_title(title)
+    ax.set_title(title, y=1.0)
     ax.grid(True, which="both", alpha=0.3)
 
 
@@ -54,7 +54,7 @@ def fig9(r: dict, path: Path) -> Path:
         ax.axvline(5.77e6 if g["design_variable"] == "linear_kt" else 1.0, color="grey", ls=":", lw=1)
         ax.set_xlabel("traction-rod stiffness k_t (N/m)" if g["design_variable"] == "linear_kt" else "curve scale")
         ax.set_ylabel("a_w (m/s²)")
-        ax.set_title(f"Fig 9{'ab'[station != 'centre']}: {LABELS[station]}")
+        ax.set_title(f"Fig 9{'ab'[station != 'centre']}: {LABELS[station]}", y=1.0)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
     return _save(fig, path)
@@ -69,7 +69,7 @@ def fig10(r: dict, path: Path) -> Path:
     axes[0].plot(s["speeds_kmh"], s["optimum_300kmh"]["centre"], "s--", label=f"k_t = {h['kt_optimal']:.3g} (optimum at 300)")
     axes[0].set_xlabel("speed (km/h)")
     axes[0].set_ylabel("a_w at floor centre (m/s²)")
-    axes[0].set_title("Fig 10a: ride index, baseline and optimum")
+    axes[0].set_title("Fig 10a: ride index, baseline and optimum", y=1.0)
     axes[0].grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     for key, label, style in (("baseline_300", "baseline 300 km/h", "-"), ("optimum_300", "optimum 300 km/h", "--"),
@@ -88,7 +88,7 @@ def fig11(r: dict, path: Path) -> Path:
     axes[0].plot(s["speeds_kmh"], s["optimum_300kmh"]["front_bogie"], "s--", label="optimum at 300 km/h (centre)")
     axes[0].set_xlabel("speed (km/h)")
     axes[0].set_ylabel("a_w above front bogie (m/s²)")
-    axes[0].set_title("Fig 11a: above the front bogie")
+    axes[0].set_title("Fig 11a: above the front bogie", y=1.0)
     axes[0].grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     a = np.array(w["a_w"])
@@ -97,7 +97,7 @@ def fig11(r: dict, path: Path) -> Path:
     axes[1].set_xlabel("traction-rod stiffness k_t (N/m)" if r["grid"]["design_variable"] == "linear_kt"
                        else "Table 1 curve scale (-)")
     axes[1].set_ylabel("a_w above front bogie (m/s²)")
-    axes[1].set_title("Fig 11b: centreline vs wall, 300 km/h, cross-level on")
+    axes[1].set_title("Fig 11b: centreline vs wall, 300 km/h, cross-level on", y=1.0)
     axes[1].grid(True, which="both", alpha=0.3)
     axes[1].legend(fontsize=8)
     return _save(fig, path)
@@ -112,7 +112,7 @@ def fig_no_yaw_rod_force(r: dict, path: Path) -> Path:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("front rod-force PSD (N²/Hz)")
     ax.set_xlim(0, 40)
-    ax.set_title("Table 1 rod, no yaw damper, 300 km/h")
+    ax.set_title("Table 1 rod, no yaw damper, 300 km/h", y=1.0)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
