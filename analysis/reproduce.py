@@ -167,10 +167,14 @@ def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOption
     return FirstStage(quick, options, seed, plan, study, say, t0, sections)
 
 
-def second_stage(first: FirstStage) -> dict:
-    """The rest of the study (sensitivity, argument, operating points, N_MVz, fingerprint);
-    returns the whole JSON-ready dict of ``reproduction.json``."""
-    options, plan, seed, study, say = first.options, first.plan, first.seed, first.study, first.say
+def second_sections(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+                    progress=None, study: Study | None = None) -> dict:
+    """The sections that need nothing of :func:`first_stage` (sensitivity, argument, operating
+    points, N_MVz, fingerprint), so that they can be computed beside it; ``study``: the
+    :class:`Study` of ``options`` if already built."""
+    plan = QUICK_PLAN if quick else FULL_PLAN
+    say = progress or (lambda msg: None)
+    study = study if study is not None else Study.build(options)
     base_value = BASELINE_VALUE[options.design_variable]
     sens = sensitivity.run(plan.sensitivity, options, progress=say, combine=plan.combinations)
     arg = reproduce_checks.argument(options, study.ol, study.model)
@@ -180,7 +184,18 @@ def second_stage(first: FirstStage) -> dict:
         if options.design_variable == "linear_kt" else None
     fingerprint = reproduce_checks.fingerprint(options, plan.fingerprint_no_yaw)
     say(f"fingerprint: rod factor {fingerprint['defaults']['factor']:.2f} puts the rod peak at 19.5 Hz")
+    return {"sensitivity": sens, "argument": arg, "operating_points": op_points, "n_mvz_5min": n_mvz,
+            "fingerprint": fingerprint}
 
+
+def second_stage(first: FirstStage, second: dict | None = None) -> dict:
+    """The whole JSON-ready dict of ``reproduction.json``: ``first``'s sections and ``second``
+    (:func:`second_sections`, computed here when not given)."""
+    options, plan, study = first.options, first.plan, first.study
+    if second is None:
+        second = second_sections(first.quick, options, first.seed, first.say, study)
+    sens, arg, op_points, n_mvz, fingerprint = (second[k] for k in (
+        "sensitivity", "argument", "operating_points", "n_mvz_5min", "fingerprint"))
     model, sec = study.model, first.sections
     return {
         "format": "rig-reproduction", "format_version": 2, "quick": first.quick,

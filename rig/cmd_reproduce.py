@@ -88,7 +88,8 @@ def run(args) -> int:
     import sys
     import time
 
-    from analysis.reproduce import first_stage, second_stage
+    from analysis.reproduce import first_stage, second_sections, second_stage
+    from rig.forked_call import ForkedCall
 
     out = prepare_out_dir(args.out, getattr(args, "overwrite", False))
     t0 = time.perf_counter()
@@ -101,22 +102,25 @@ def run(args) -> int:
             sys.stderr.flush()
 
     progress(f"reproduce ({'quick' if args.quick else 'full'}) -> {out}")
-    first = first_stage(quick=args.quick, seed=args.seed, progress=progress)
+    # the sections that need nothing of the first stage, in a forked child meanwhile
+    with ForkedCall(lambda: second_sections(args.quick, seed=args.seed, progress=progress),
+                    "the study's second stage") as second:
+        first = first_stage(quick=args.quick, seed=args.seed, progress=progress)
+        if not args.no_figures:
+            from analysis.reproduce_figures import FIGURES  # matplotlib, while the child still computes
 
-    def rest_of_study() -> dict:
-        result = second_stage(first)
-        write_json(out / "reproduction.json", result)
-        progress(f"wrote {out / 'reproduction.json'}")
-        return result
+        def rest_of_study() -> dict:
+            result = second_stage(first, second.result())
+            write_json(out / "reproduction.json", result)
+            progress(f"wrote {out / 'reproduction.json'}")
+            return result
 
-    if args.no_figures:
-        result = rest_of_study()
-    else:
-        from analysis.reproduce_figures import FIGURES
-
-        result = figures_beside(first.figure_data(), out, rest_of_study)
-        for p in (out / name for _fn, name in FIGURES):
-            progress(f"wrote {p}")
+        if args.no_figures:
+            result = rest_of_study()
+        else:
+            result = figures_beside(first.figure_data(), out, rest_of_study)
+            for p in (out / name for _fn, name in FIGURES):
+                progress(f"wrote {p}")
     h, paper = result["at_300kmh"], result["paper"]
     progress(f"300 km/h, floor centre: a_w {h['a_w_baseline']:.4f} -> {h['a_w_optimal']:.4f} m/s^2 "
              f"(k_t {h['kt_baseline']:.3g} -> {h['kt_optimal']:.3g}), improvement {h['improvement_pct']:.1f} % "

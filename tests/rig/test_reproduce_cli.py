@@ -97,3 +97,22 @@ def test_quick_run_points_to_the_doc_and_its_result_renders_every_doc_block(quic
     rendered = doc_blocks(update_doc(doc, r))
     assert set(rendered) == set(RENDERERS)
     assert f"{r['at_300kmh']['a_w_baseline']:.4f}" in rendered["headline"]
+
+
+def _without_elapsed(x):
+    if isinstance(x, dict):
+        return {k: _without_elapsed(v) for k, v in x.items() if k != "elapsed_s"}
+    if isinstance(x, list):
+        return [_without_elapsed(v) for v in x]
+    return x
+
+
+def test_the_forked_command_writes_what_the_study_computes_in_one_process(quick_run):
+    """`rig reproduce` computes the second stage in a forked child and draws the figures in two
+    processes; every number it writes equals run_study's in this one process (elapsed times aside)."""
+    from analysis.reproduce import run_study
+
+    cwd, _ = quick_run
+    written = json.loads((cwd / "rig-output" / "reproduce" / "reproduction.json").read_text())
+    here = json.loads(json.dumps(run_study(quick=True), allow_nan=False))
+    assert _without_elapsed(written) == _without_elapsed(here)
