@@ -71,14 +71,10 @@ def _psd_curves(ev, f_max_hz=40.0) -> dict:
             **{s: ev.accel_psd[keep][::2, i].tolist() for i, s in enumerate(ev.stations)}}
 
 
-#: the sections of ``reproduction.json`` that :mod:`analysis.reproduce_figures` draws
-FIGURE_SECTIONS = ("grid", "at_300kmh", "a_w_vs_speed", "wall_comparison", "no_yaw_damper_validation", "curves")
-
-
 @dataclass
 class FirstStage:
-    """What :func:`first_stage` computed: ``sections`` holds the JSON-ready sections so far
-    (every one of :data:`FIGURE_SECTIONS` among them); the rest is what :func:`second_stage` needs."""
+    """What :func:`first_stage` computed: ``sections`` holds its JSON-ready sections; the rest
+    is what :func:`second_stage` needs."""
 
     quick: bool
     options: FullScaleOptions
@@ -89,15 +85,11 @@ class FirstStage:
     t0: float
     sections: dict
 
-    def figure_data(self) -> dict:
-        """The sections the figures draw (the same objects the final dict holds)."""
-        return {k: self.sections[k] for k in FIGURE_SECTIONS}
-
 
 def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
                 progress=None) -> FirstStage:
-    """The study up to every section the figures draw: grid, optima, the Table 1 rod (EL and
-    time domain), the wall comparison, the no-yaw-damper validation and the PSD curves."""
+    """The study's grid, optima, the Table 1 rod (EL and time domain), the wall comparison
+    and the PSD curves (everything :func:`second_sections` does not compute)."""
     plan = QUICK_PLAN if quick else FULL_PLAN
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -141,8 +133,6 @@ def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOption
     wall_study = Study.build(wall_opts, stations=("front_bogie", "wall_front_bogie"))
     wall_grid = sweep(wall_study, [300.0], values)[0]
     say("wall comparison (cross-level on) done")
-    no_yaw = reproduce_checks.no_yaw_validation(options, plan.no_yaw_td_duration_s, plan.no_yaw_td_warmup_s, seed)
-    say("no-yaw-damper time-domain validation done")
 
     sections = {
         "grid": {"speeds_kmh": speeds, "design_variable": options.design_variable, "values": values.tolist(),
@@ -155,7 +145,6 @@ def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOption
         "wall_comparison": {"speed_kmh": 300.0, "options_changed": {"cross_level": True},
                             "stations": ["front_bogie", "wall_front_bogie"], "values": values.tolist(),
                             "a_w": wall_grid.tolist()},
-        "no_yaw_damper_validation": no_yaw,
         "curves": {"baseline_300": _psd_curves(study.evaluation(base_value, 300.0)),
                    "optimum_300": _psd_curves(study.evaluation(at_300["kt_optimal"], 300.0)),
                    "baseline_250": _psd_curves(study.evaluation(base_value, 250.0)),
@@ -170,8 +159,8 @@ def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOption
 def second_sections(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
                     progress=None, study: Study | None = None) -> dict:
     """The sections that need nothing of :func:`first_stage` (sensitivity, argument, operating
-    points, N_MVz, fingerprint), so that they can be computed beside it; ``study``: the
-    :class:`Study` of ``options`` if already built."""
+    points, no-yaw-damper validation, N_MVz, fingerprint), so that they can be computed beside
+    it; ``study``: the :class:`Study` of ``options`` if already built."""
     plan = QUICK_PLAN if quick else FULL_PLAN
     say = progress or (lambda msg: None)
     study = study if study is not None else Study.build(options)
@@ -180,12 +169,14 @@ def second_sections(quick: bool = False, options: FullScaleOptions = FullScaleOp
     arg = reproduce_checks.argument(options, study.ol, study.model)
     say(f"8-12 Hz share of the baseline mean square {100 * arg['bending_band']['share']:.1f} %")
     op_points = reproduce_checks.operating_points(options, study.ol, study.model)
+    no_yaw = reproduce_checks.no_yaw_validation(options, plan.no_yaw_td_duration_s, plan.no_yaw_td_warmup_s, seed)
+    say("no-yaw-damper time-domain validation done")
     n_mvz = reproduce_checks.n_mvz_five_minutes(options, (base_value, base_value), seed) \
         if options.design_variable == "linear_kt" else None
     fingerprint = reproduce_checks.fingerprint(options, plan.fingerprint_no_yaw)
     say(f"fingerprint: rod factor {fingerprint['defaults']['factor']:.2f} puts the rod peak at 19.5 Hz")
-    return {"sensitivity": sens, "argument": arg, "operating_points": op_points, "n_mvz_5min": n_mvz,
-            "fingerprint": fingerprint}
+    return {"sensitivity": sens, "argument": arg, "operating_points": op_points,
+            "no_yaw_damper_validation": no_yaw, "n_mvz_5min": n_mvz, "fingerprint": fingerprint}
 
 
 def second_stage(first: FirstStage, second: dict | None = None) -> dict:
@@ -194,8 +185,8 @@ def second_stage(first: FirstStage, second: dict | None = None) -> dict:
     options, plan, study = first.options, first.plan, first.study
     if second is None:
         second = second_sections(first.quick, options, first.seed, first.say, study)
-    sens, arg, op_points, n_mvz, fingerprint = (second[k] for k in (
-        "sensitivity", "argument", "operating_points", "n_mvz_5min", "fingerprint"))
+    sens, arg, op_points, no_yaw, n_mvz, fingerprint = (second[k] for k in (
+        "sensitivity", "argument", "operating_points", "no_yaw_damper_validation", "n_mvz_5min", "fingerprint"))
     model, sec = study.model, first.sections
     return {
         "format": "rig-reproduction", "format_version": 2, "quick": first.quick,
@@ -217,7 +208,7 @@ def second_stage(first: FirstStage, second: dict | None = None) -> dict:
         "sensitivity": sens,
         "argument": arg,
         "operating_points": op_points,
-        "no_yaw_damper_validation": sec["no_yaw_damper_validation"],
+        "no_yaw_damper_validation": no_yaw,
         "n_mvz_5min": n_mvz,
         "fingerprint": fingerprint,
         "doc_pointer": DOC_POINTER,
@@ -230,8 +221,9 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
               progress=None) -> dict:
     """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict.
 
-    The two stages (:func:`first_stage`, :func:`second_stage`) one after the other; ``rig
-    reproduce`` draws the figures from the first while the second runs."""
+    The two stages (:func:`first_stage`, then :func:`second_stage` with :func:`second_sections`)
+    one after the other; ``rig reproduce`` computes the second's sections in a forked child
+    meanwhile."""
     return second_stage(first_stage(quick, options, seed, progress))
 
 

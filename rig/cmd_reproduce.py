@@ -38,16 +38,16 @@ def prepare_out_dir(out: str, overwrite: bool = False):
     return path
 
 
-def figures_beside(figure_data: dict, out, work):
-    """Draw the figures of ``figure_data`` into ``out`` while ``work()`` runs; returns what it returns.
-
-    The figures are drawn by a forked child from the first one on (:func:`rig.forked.in_two_processes`);
-    this process, once ``work`` is done, takes them from the last one back (:class:`rig.forked.Claims`),
-    so the two meet wherever the study's rest and the drawing even out. Without fork, one after
-    the other here. matplotlib is imported before the fork: the child inherits it."""
+def figures_beside(result: dict, out, also_here=None) -> None:
+    """Write the figures of ``result`` into ``out``, shared between this process and a forked
+    child (:func:`rig.forked.in_two_processes`): the child takes them from the first one on,
+    this process (after ``also_here()``, e.g. writing the JSON) from the last one back
+    (:class:`rig.forked.Claims`), so the two meet wherever the work evens out. Without fork,
+    one after the other here. matplotlib is imported before the fork: the child inherits it."""
     from analysis.reproduce_figures import FIGURES
     from rig.forked import Claims, can_fork, in_two_processes
 
+    also_here = also_here or (lambda: None)
     claims = None
     if can_fork():
         try:
@@ -55,22 +55,18 @@ def figures_beside(figure_data: dict, out, work):
         except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
             claims = None
     if claims is None:
-        result = work()
+        also_here()
         for fn, name in FIGURES:
-            fn(figure_data, out / name)
-        return result
+            fn(result, out / name)
+        return
 
     def draw(take) -> None:
         while (k := take()) is not None:
             fn, name = FIGURES[k]
-            fn(figure_data, out / name)
+            fn(result, out / name)
 
-    def here():
-        result = work()
-        draw(claims.take_back)
-        return result
-
-    return in_two_processes(here, lambda: draw(claims.take_front), f"figures in {out}")
+    in_two_processes(lambda: (also_here(), draw(claims.take_back)), lambda: draw(claims.take_front),
+                     f"figures in {out}")
 
 
 def write_json(path, data) -> None:
@@ -108,19 +104,18 @@ def run(args) -> int:
         first = first_stage(quick=args.quick, seed=args.seed, progress=progress)
         if not args.no_figures:
             from analysis.reproduce_figures import FIGURES  # matplotlib, while the child still computes
+        result = second_stage(first, second.result())
 
-        def rest_of_study() -> dict:
-            result = second_stage(first, second.result())
-            write_json(out / "reproduction.json", result)
-            progress(f"wrote {out / 'reproduction.json'}")
-            return result
+    def write_result() -> None:
+        write_json(out / "reproduction.json", result)
+        progress(f"wrote {out / 'reproduction.json'}")
 
-        if args.no_figures:
-            result = rest_of_study()
-        else:
-            result = figures_beside(first.figure_data(), out, rest_of_study)
-            for p in (out / name for _fn, name in FIGURES):
-                progress(f"wrote {p}")
+    if args.no_figures:
+        write_result()
+    else:
+        figures_beside(result, out, write_result)
+        for p in (out / name for _fn, name in FIGURES):
+            progress(f"wrote {p}")
     h, paper = result["at_300kmh"], result["paper"]
     progress(f"300 km/h, floor centre: a_w {h['a_w_baseline']:.4f} -> {h['a_w_optimal']:.4f} m/s^2 "
              f"(k_t {h['kt_baseline']:.3g} -> {h['kt_optimal']:.3g}), improvement {h['improvement_pct']:.1f} % "
