@@ -15,11 +15,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
 from scipy.signal import welch
 
 from analysis.equivalent_linearisation import evaluate, nonlinear_law
-from analysis.fullscale_model import STATIONS, FullScaleOptions, cached_model
+from analysis.fullscale_model import STATIONS, FullScaleOptions
 from analysis.optimise import BASELINE_VALUE, Study, headline, optimise, sweep, value_grid
 from analysis.parameters import FULL_SCALE
 from analysis import reproduce_checks, sensitivity
