@@ -15,11 +15,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
 from scipy.signal import welch
 
 from analysis.equivalent_linearisation import evaluate, nonlinear_law
-from analysis.fullscale_model import STATIONS, FullScaleOptions, cached_model
+from analysis.fullscale_model import STATIONS, FullScaleOptions
 from analysis.optimise import BASELINE_VALUE, Study, headline, optimise, sweep, value_grid
 from analysis.parameters import FULL_SCALE
 from analysis import reproduce_checks, sensitivity
@@ -71,9 +70,25 @@ def _psd_curves(ev, f_max_hz=40.0) -> dict:
             **{s: ev.accel_psd[keep][::2, i].tolist() for i, s in enumerate(ev.stations)}}
 
 
-def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
-              progress=None) -> dict:
-    """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict."""
+@dataclass
+class FirstStage:
+    """What :func:`first_stage` computed: ``sections`` holds its JSON-ready sections; the rest
+    is what :func:`second_stage` needs."""
+
+    quick: bool
+    options: FullScaleOptions
+    seed: int
+    plan: Plan
+    study: Study
+    say: object
+    t0: float
+    sections: dict
+
+
+def first_stage(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+                progress=None) -> FirstStage:
+    """The study's grid, optima, the Table 1 rod (EL and time domain), the wall comparison
+    and the PSD curves (everything :func:`second_sections` does not compute)."""
     plan = QUICK_PLAN if quick else FULL_PLAN
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
@@ -118,6 +133,37 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
     wall_grid = sweep(wall_study, [300.0], values)[0]
     say("wall comparison (cross-level on) done")
 
+    sections = {
+        "grid": {"speeds_kmh": speeds, "design_variable": options.design_variable, "values": values.tolist(),
+                 "stations": list(STATIONS), "a_w": grid.tolist(),
+                 "a_w_layout": "a_w[speed][value][station] in m/s^2"},
+        "at_300kmh": at_300, "at_300kmh_front_bogie": at_300_bogie, "at_250kmh": at_250,
+        "a_w_vs_speed": {"speeds_kmh": speeds, **a_w_vs_speed},
+        "nonlinear_rod": nl.summary(),
+        "time_domain_validation": validation,
+        "wall_comparison": {"speed_kmh": 300.0, "options_changed": {"cross_level": True},
+                            "stations": ["front_bogie", "wall_front_bogie"], "values": values.tolist(),
+                            "a_w": wall_grid.tolist()},
+        "curves": {"baseline_300": _psd_curves(study.evaluation(base_value, 300.0)),
+                   "optimum_300": _psd_curves(study.evaluation(at_300["kt_optimal"], 300.0)),
+                   "baseline_250": _psd_curves(study.evaluation(base_value, 250.0)),
+                   "optimum_250": _psd_curves(study.evaluation(at_300["kt_optimal"], 250.0)),
+                   "nonlinear_el_300": _psd_curves(nl),
+                   "nonlinear_td_300": {"frequency_hz": f_td[td_keep].tolist(),
+                                        **{s: p_td[td_keep, i].tolist() for i, s in enumerate(STATIONS)}}},
+    }
+    return FirstStage(quick, options, seed, plan, study, say, t0, sections)
+
+
+def second_sections(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+                    progress=None, study: Study | None = None) -> dict:
+    """The sections that need nothing of :func:`first_stage` (sensitivity, argument, operating
+    points, no-yaw-damper validation, N_MVz, fingerprint), so that they can be computed beside
+    it; ``study``: the :class:`Study` of ``options`` if already built."""
+    plan = QUICK_PLAN if quick else FULL_PLAN
+    say = progress or (lambda msg: None)
+    study = study if study is not None else Study.build(options)
+    base_value = BASELINE_VALUE[options.design_variable]
     sens = sensitivity.run(plan.sensitivity, options, progress=say, combine=plan.combinations)
     arg = reproduce_checks.argument(options, study.ol, study.model)
     say(f"8-12 Hz share of the baseline mean square {100 * arg['bending_band']['share']:.1f} %")
@@ -128,10 +174,21 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
         if options.design_variable == "linear_kt" else None
     fingerprint = reproduce_checks.fingerprint(options, plan.fingerprint_no_yaw)
     say(f"fingerprint: rod factor {fingerprint['defaults']['factor']:.2f} puts the rod peak at 19.5 Hz")
+    return {"sensitivity": sens, "argument": arg, "operating_points": op_points,
+            "no_yaw_damper_validation": no_yaw, "n_mvz_5min": n_mvz, "fingerprint": fingerprint}
 
-    model = study.model
+
+def second_stage(first: FirstStage, second: dict | None = None) -> dict:
+    """The whole JSON-ready dict of ``reproduction.json``: ``first``'s sections and ``second``
+    (:func:`second_sections`, computed here when not given)."""
+    options, plan, study = first.options, first.plan, first.study
+    if second is None:
+        second = second_sections(first.quick, options, first.seed, first.say, study)
+    sens, arg, op_points, no_yaw, n_mvz, fingerprint = (second[k] for k in (
+        "sensitivity", "argument", "operating_points", "no_yaw_damper_validation", "n_mvz_5min", "fingerprint"))
+    model, sec = study.model, first.sections
     return {
-        "format": "rig-reproduction", "format_version": 2, "quick": quick,
+        "format": "rig-reproduction", "format_version": 2, "quick": first.quick,
         "assumptions": {"options": options.as_dict(), "parameters": FULL_SCALE.as_dict(),
                         "dofs": list(model.dofs), "stations_m": model.describe()["stations_m"],
                         "bending_mode_frequencies_hz": list(model.mode_frequencies_hz),
@@ -139,17 +196,14 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
                         "track": f"FRA class {options.track_class}, k = {options.fra_k}, both rails "
                                  + ("with independent cross-level" if options.cross_level else "identical"),
                         "plan": {k: list(v) if isinstance(v, tuple) else v for k, v in plan.__dict__.items()}},
-        "grid": {"speeds_kmh": speeds, "design_variable": options.design_variable, "values": values.tolist(),
-                 "stations": list(STATIONS), "a_w": grid.tolist(),
-                 "a_w_layout": "a_w[speed][value][station] in m/s^2"},
-        "at_300kmh": at_300, "at_300kmh_front_bogie": at_300_bogie, "at_250kmh": at_250,
-        "a_w_vs_speed": {"speeds_kmh": speeds, **a_w_vs_speed},
+        "grid": sec["grid"],
+        "at_300kmh": sec["at_300kmh"], "at_300kmh_front_bogie": sec["at_300kmh_front_bogie"],
+        "at_250kmh": sec["at_250kmh"],
+        "a_w_vs_speed": sec["a_w_vs_speed"],
         "paper": PAPER,
-        "nonlinear_rod": nl.summary(),
-        "time_domain_validation": validation,
-        "wall_comparison": {"speed_kmh": 300.0, "options_changed": {"cross_level": True},
-                            "stations": ["front_bogie", "wall_front_bogie"], "values": values.tolist(),
-                            "a_w": wall_grid.tolist()},
+        "nonlinear_rod": sec["nonlinear_rod"],
+        "time_domain_validation": sec["time_domain_validation"],
+        "wall_comparison": sec["wall_comparison"],
         "sensitivity": sens,
         "argument": arg,
         "operating_points": op_points,
@@ -157,15 +211,19 @@ def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(
         "n_mvz_5min": n_mvz,
         "fingerprint": fingerprint,
         "doc_pointer": DOC_POINTER,
-        "curves": {"baseline_300": _psd_curves(study.evaluation(base_value, 300.0)),
-                   "optimum_300": _psd_curves(study.evaluation(at_300["kt_optimal"], 300.0)),
-                   "baseline_250": _psd_curves(study.evaluation(base_value, 250.0)),
-                   "optimum_250": _psd_curves(study.evaluation(at_300["kt_optimal"], 250.0)),
-                   "nonlinear_el_300": _psd_curves(nl),
-                   "nonlinear_td_300": {"frequency_hz": f_td[td_keep].tolist(),
-                                        **{s: p_td[td_keep, i].tolist() for i, s in enumerate(STATIONS)}}},
-        "elapsed_s": time.perf_counter() - t0,
+        "curves": sec["curves"],
+        "elapsed_s": time.perf_counter() - first.t0,
     }
+
+
+def run_study(quick: bool = False, options: FullScaleOptions = FullScaleOptions(), seed: int = 0,
+              progress=None) -> dict:
+    """Run the study; ``progress(str)`` receives one line per stage. Returns a JSON-ready dict.
+
+    The two stages (:func:`first_stage`, then :func:`second_stage` with :func:`second_sections`)
+    one after the other; ``rig reproduce`` computes the second's sections in a forked child
+    meanwhile."""
+    return second_stage(first_stage(quick, options, seed, progress))
 
 
 def quick_study() -> dict:

@@ -38,6 +38,37 @@ def prepare_out_dir(out: str, overwrite: bool = False):
     return path
 
 
+def figures_beside(result: dict, out, also_here=None) -> None:
+    """Write the figures of ``result`` into ``out``, shared between this process and a forked
+    child (:func:`rig.forked.in_two_processes`): the child takes them from the first one on,
+    this process (after ``also_here()``, e.g. writing the JSON) from the last one back
+    (:class:`rig.forked.Claims`), so the two meet wherever the work evens out. Without fork,
+    one after the other here. matplotlib is imported before the fork: the child inherits it."""
+    from analysis.reproduce_figures import FIGURES
+    from rig.forked import Claims, can_fork, in_two_processes
+
+    also_here = also_here or (lambda: None)
+    claims = None
+    if can_fork():
+        try:
+            claims = Claims(len(FIGURES))
+        except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
+            claims = None
+    if claims is None:
+        also_here()
+        for fn, name in FIGURES:
+            fn(result, out / name)
+        return
+
+    def draw(take) -> None:
+        while (k := take()) is not None:
+            fn, name = FIGURES[k]
+            fn(result, out / name)
+
+    in_two_processes(lambda: (also_here(), draw(claims.take_back)), lambda: draw(claims.take_front),
+                     f"figures in {out}")
+
+
 def write_json(path, data) -> None:
     """Write JSON atomically (temporary file, then rename): never a half-written file."""
     import json
@@ -53,7 +84,8 @@ def run(args) -> int:
     import sys
     import time
 
-    from analysis.reproduce import run_study
+    from analysis.reproduce import first_stage, second_sections, second_stage
+    from rig.forked_call import ForkedCall
 
     out = prepare_out_dir(args.out, getattr(args, "overwrite", False))
     t0 = time.perf_counter()
@@ -66,16 +98,22 @@ def run(args) -> int:
             sys.stderr.flush()
 
     progress(f"reproduce ({'quick' if args.quick else 'full'}) -> {out}")
-    result = run_study(quick=args.quick, seed=args.seed, progress=progress)
-    write_json(out / "reproduction.json", result)
-    progress(f"wrote {out / 'reproduction.json'}")
-    if not args.no_figures:
-        from analysis.reproduce_figures import FIGURES, write_figures
-        from rig.forked import in_two_processes
+    # the sections that need nothing of the first stage, in a forked child meanwhile
+    with ForkedCall(lambda: second_sections(args.quick, seed=args.seed, progress=progress),
+                    "the study's second stage") as second:
+        first = first_stage(quick=args.quick, seed=args.seed, progress=progress)
+        if not args.no_figures:
+            from analysis.reproduce_figures import FIGURES  # matplotlib, while the child still computes
+        result = second_stage(first, second.result())
 
-        # two figures here, three in a forked child (about equal halves of the drawing)
-        in_two_processes(lambda: write_figures(result, out, slice(0, 2)),
-                         lambda: write_figures(result, out, slice(2, None)), f"figures in {out}")
+    def write_result() -> None:
+        write_json(out / "reproduction.json", result)
+        progress(f"wrote {out / 'reproduction.json'}")
+
+    if args.no_figures:
+        write_result()
+    else:
+        figures_beside(result, out, write_result)
         for p in (out / name for _fn, name in FIGURES):
             progress(f"wrote {p}")
     h, paper = result["at_300kmh"], result["paper"]
@@ -87,4 +125,7 @@ def run(args) -> int:
     progress(f"largest improvement over {len(s['single']) + len(s['combinations'])} variants: "
              f"{s['largest_improvement']['improvement_pct']:.1f} % ({s['largest_improvement']['name']})")
     print(f"Why this differs from the paper: see {result['doc_pointer']}")
+    from rig.cli import exit_without_teardown
+
+    exit_without_teardown()  # every file is written and closed, the figure child reaped
     return 0
