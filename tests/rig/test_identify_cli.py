@@ -3,7 +3,9 @@ one rig unit (hidden true parameters, moved further from the nominal model by th
 ``[backend.sim] perturb`` factors), identified by the real command and scored against
 ``rig sim truth --rig RIG``; the updated model used by `rig analyze --model`; bad data refused
 with exit 2. One shared pair of recorded sessions (120 s with the rod and the two rod-deflection
-probes of examples/sim-rig-identify.toml, 40 s without the rod) for the module."""
+probes of examples/sim-rig-identify.toml, 40 s without the rod) for the module. Independent real
+processes run side by side (the two recordings and `rig sim truth`; the identification and the
+joint fit), so the module costs the wall time of the longer of each pair on a 2-core machine."""
 from __future__ import annotations
 
 import json
@@ -11,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -33,12 +36,36 @@ FLEXURE_N_PER_M = RigHardware().flexure_stiffness_n_per_m
 SHAKER_SUSPENSION = f"shaker_suspension_k_n_per_m={FLEXURE_N_PER_M:g}"
 
 
+def _env(tmp: Path) -> dict:
+    return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+                HOME=str(tmp), XDG_CONFIG_HOME=str(tmp / "xdg"), XDG_DATA_HOME=str(tmp / "xdg"),
+                QT_QPA_PLATFORM="offscreen")
+
+
 def _rig(tmp: Path, *args, timeout=300) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-               HOME=str(tmp), XDG_CONFIG_HOME=str(tmp / "xdg"), XDG_DATA_HOME=str(tmp / "xdg"),
-               QT_QPA_PLATFORM="offscreen")
-    return subprocess.run([sys.executable, "-m", "rig", *map(str, args)], env=env, capture_output=True, text=True,
-                          timeout=timeout, cwd=tmp)
+    return subprocess.run([sys.executable, "-m", "rig", *map(str, args)], env=_env(tmp), capture_output=True,
+                          text=True, timeout=timeout, cwd=tmp)
+
+
+def _rig_started(tmp: Path, *args) -> subprocess.Popen:
+    """``python -m rig ARGS`` started in the background, its stdout and stderr into files (a pipe
+    nobody reads yet could fill and stall it); finish it with :func:`_finished`."""
+    logs = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    proc = subprocess.Popen([sys.executable, "-m", "rig", *map(str, args)], env=_env(tmp), stdout=logs[0],
+                            stderr=logs[1], text=True, cwd=tmp, stdin=subprocess.DEVNULL)
+    proc.logs = logs
+    return proc
+
+
+def _finished(proc: subprocess.Popen, timeout=300) -> subprocess.CompletedProcess:
+    """Wait for a process of :func:`_rig_started` (killed if it outlives ``timeout`` s)."""
+    try:
+        proc.wait(timeout=timeout)
+    finally:
+        proc.kill()
+        proc.wait()
+    out, err = (f.seek(0) or f.read() for f in proc.logs)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def _rig_toml(folder: Path, rod: bool) -> Path:
@@ -56,17 +83,21 @@ def _rig_toml(folder: Path, rod: bool) -> Path:
 @pytest.fixture(scope="module")
 def sessions(tmp_path_factory) -> dict:
     """The 120 s identification session (examples/identify.toml) with the rod, 40 s without, and
-    the rig's truth as `rig sim truth --rig` prints it."""
+    the rig's truth as `rig sim truth --rig` prints it (three processes side by side)."""
     tmp = tmp_path_factory.mktemp("identify")
     out = {"tmp": tmp}
+    procs = {}
     for rod, extra in ((True, ()), (False, ("--duration", "40"))):
         h5 = tmp / ("rod.h5" if rod else "norod.h5")
         rig_toml = _rig_toml(tmp, rod)
-        proc = _rig(tmp, "run", ROOT / "examples" / "identify.toml", "--rig", rig_toml, *extra,
-                    "--out", h5, "--no-plot")
-        assert proc.returncode == 0, proc.stderr
+        procs[h5] = _rig_started(tmp, "run", ROOT / "examples" / "identify.toml", "--rig", rig_toml, *extra,
+                                 "--out", h5, "--no-plot")
         out["rod" if rod else "norod"] = h5
-    proc = _rig(tmp, "sim", "truth", "--rig", _rig_toml(tmp, True))
+    truth = _rig_started(tmp, "sim", "truth", "--rig", _rig_toml(tmp, True))
+    for h5, p in procs.items():
+        proc = _finished(p)
+        assert proc.returncode == 0, (h5.name, proc.stderr)
+    proc = _finished(truth)
     assert proc.returncode == 0, proc.stderr
     body = json.loads(proc.stdout)
     assert body["unit"] == UNIT and body["perturb"] == PERTURB
@@ -75,7 +106,20 @@ def sessions(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="module")
-def identified(sessions) -> dict:
+def joint_fit(sessions):
+    """`rig identify` of both sessions together, started in the background (it runs while the
+    identification of the rod session and the tests after it do); the joint test waits for it."""
+    # every parameter the unit moved is fitted (a subset leaves the others' errors to bias it)
+    proc = _rig_started(sessions["tmp"], "identify", sessions["rod"], sessions["norod"], "--fix", SHAKER_SUSPENSION,
+                        "--segment-s", "4.096", "--bootstrap", "0", "--out", sessions["tmp"] / "id-joint")
+    yield proc
+    if proc.poll() is None:  # not waited for (its test deselected): ended with the module
+        proc.kill()
+        proc.wait()
+
+
+@pytest.fixture(scope="module")
+def identified(sessions, joint_fit) -> dict:
     tmp = sessions["tmp"]
     out = tmp / "id"
     proc = _rig(tmp, "identify", sessions["rod"], "--fix", SHAKER_SUSPENSION, "--bootstrap", "20", "--out", out)
@@ -235,12 +279,10 @@ def test_live_view_predicts_with_the_model_file(identified, sessions):
     assert meta.model.mode_frequencies_hz[0] == pytest.approx(identified["json"]["estimates"]["bending_1_hz"]["value"])
 
 
-def test_joint_fit_of_sessions_with_and_without_the_rod(sessions):
-    tmp = sessions["tmp"]
-    out = tmp / "id-joint"
-    # every parameter the unit moved is fitted (a subset leaves the others' errors to bias it)
-    assert main(["identify", str(sessions["rod"]), str(sessions["norod"]), "--fix", SHAKER_SUSPENSION,
-                 "--segment-s", "4.096", "--bootstrap", "0", "--out", str(out)]) == 0
+def test_joint_fit_of_sessions_with_and_without_the_rod(sessions, joint_fit):
+    out = sessions["tmp"] / "id-joint"
+    proc = _finished(joint_fit)
+    assert proc.returncode == 0, proc.stderr
     body = json.loads((out / "identify.json").read_text())
     truth = sessions["truth"]
     assert [s["traction_rod"] for s in body["fit"]["sessions"]] == [True, False]
