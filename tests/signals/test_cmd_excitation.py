@@ -1,4 +1,5 @@
-"""`rig excitation` and the limit refusal, through the real CLI in subprocesses."""
+"""`rig excitation` and the limit refusal, through the real CLI in subprocesses (all of them
+independent: started up front, two at a time, by the module's ``procs`` fixture; tests/prestart.py)."""
 import json
 import re
 from pathlib import Path
@@ -9,18 +10,35 @@ import pytest
 from scipy import integrate, signal
 
 from signals import fra
-from tests.conftest import run_rig
+from tests.prestart import Prestarted
 from rig.config import default_path
 
 SCALE = 24.5
+OVER_LIMIT = [("daq", "ao_range_v", "0.5", "V"), ("shakers", "max_stroke_m", "0.0004", "m")]
 
 
 @pytest.fixture(scope="module")
-def preview_300s(tmp_path_factory):
-    out = tmp_path_factory.mktemp("excitation") / "preview"
-    proc = run_rig("excitation", "--duration", "300", "--out", out)
+def procs(tmp_path_factory):
+    """Every process of the module, each with its own output folder; ``(started, folders)``."""
+    folders = {name: tmp_path_factory.mktemp(name) for name in ("excitation", "highpass", "preview60")}
+    jobs = {"preview300": ("excitation", "--duration", "300", "--out", folders["excitation"] / "preview"),
+            "highpass": ("excitation", "--duration", "30", "--highpass-hz", "2", "--out", folders["highpass"]),
+            "preview60": ("excitation", "--duration", "60", "--out", folders["preview60"])}
+    for table, key, value, _ in OVER_LIMIT:
+        d = folders[key] = tmp_path_factory.mktemp(f"over-{key}")
+        rig = _rig_with(d, table, key, value)
+        jobs[f"run {key}"] = ("run", "--rig", rig, "--out", d / "s.h5", "--no-plot")
+        jobs[f"excitation {key}"] = ("excitation", "--rig", rig, "--out", d / "preview")
+    with Prestarted(jobs) as started:
+        yield started, folders
+
+
+@pytest.fixture(scope="module")
+def preview_300s(procs):
+    started, folders = procs
+    proc = started["preview300"]
     assert proc.returncode == 0, proc.stderr
-    return out, proc.stdout
+    return folders["excitation"] / "preview", proc.stdout
 
 
 def test_third_octave_within_1_db_and_rear_delay(preview_300s):
@@ -74,8 +92,9 @@ def test_statistics_and_figure(preview_300s):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
 
 
-def test_highpass_effect_is_stated(tmp_path):
-    proc = run_rig("excitation", "--duration", "30", "--highpass-hz", "2", "--out", tmp_path)
+def test_highpass_effect_is_stated(procs):
+    started, folders = procs
+    tmp_path, proc = folders["highpass"], started["highpass"]
     assert proc.returncode == 0, proc.stderr
     hp = json.loads((tmp_path / "excitation.json").read_text())["highpass"]
     assert hp["attenuation_db"]["at_fc"] == pytest.approx(-3.0103, abs=1e-3)  # Butterworth: half power at f_c
@@ -83,9 +102,10 @@ def test_highpass_effect_is_stated(tmp_path):
     assert "high-pass 2 Hz" in proc.stdout and "% of the profile variance" in proc.stdout
 
 
-def test_preview_matches_the_recorded_session(default_session_file, tmp_path):
+def test_preview_matches_the_recorded_session(default_session_file, procs):
     """`rig run` (blocks of 200) and `rig excitation` (blocks of 65536): the same samples."""
-    proc = run_rig("excitation", "--duration", "60", "--out", tmp_path)
+    started, folders = procs
+    tmp_path, proc = folders["preview60"], started["preview60"]
     assert proc.returncode == 0, proc.stderr
     with h5py.File(tmp_path / "drive.h5", "r") as a, h5py.File(default_session_file, "r") as b:
         assert np.array_equal(a["excitation"][...], b["excitation"][...])
@@ -101,12 +121,12 @@ def _rig_with(tmp_path: Path, table: str, key: str, value: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("table, key, value, unit", [("daq", "ao_range_v", "0.5", "V"),
-                                                     ("shakers", "max_stroke_m", "0.0004", "m")])
-def test_over_limit_session_is_refused_before_anything_is_written(tmp_path, table, key, value, unit):
-    rig = _rig_with(tmp_path, table, key, value)
+@pytest.mark.parametrize("table, key, value, unit", OVER_LIMIT)
+def test_over_limit_session_is_refused_before_anything_is_written(procs, table, key, value, unit):
+    started, folders = procs
+    tmp_path = folders[key]
     out = tmp_path / "s.h5"
-    proc = run_rig("run", "--rig", rig, "--out", out, "--no-plot")
+    proc = started[f"run {key}"]
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
@@ -116,6 +136,6 @@ def test_over_limit_session_is_refused_before_anything_is_written(tmp_path, tabl
     assert "track_class" in line
     assert not out.exists() and not list(tmp_path.glob("*.h5*"))
     prev = tmp_path / "preview"
-    proc2 = run_rig("excitation", "--rig", rig, "--out", prev)
+    proc2 = started[f"excitation {key}"]
     assert proc2.returncode == 2 and f"[{table}] {key}" in proc2.stderr
     assert not prev.exists()
