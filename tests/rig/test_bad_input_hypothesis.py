@@ -310,10 +310,29 @@ def test_bad_hdf5_files_get_one_clean_line(good_file, capsys, memory_cap):
         assert outcomes[f"{kind}: still valid (exit 0)"] == 0
 
 
-@pytest.mark.parametrize("content", [b"", b"not hdf5 at all\n", b"\x89HDF\r\n\x1a\n" + b"\0" * 100])
-def test_bad_file_through_a_real_process(tmp_path, rig_cli, content):
-    path = tmp_path / "bad.h5"
-    path.write_bytes(content)
-    proc = rig_cli("analyze", path, "--out", tmp_path / "a")
-    assert_clean_rejection(proc.returncode, proc.stderr, [tmp_path / "a"])
+REAL_PROCESS_FILES = [b"", b"not hdf5 at all\n", b"\x89HDF\r\n\x1a\n" + b"\0" * 100]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def real_processes(tmp_path_factory):
+    """`rig analyze` of each of REAL_PROCESS_FILES as its own real process, started with the
+    module's first test (tests/prestart.py): they run on the second core while the in-process
+    tests above take the first. ``(started, {case: (the bad file, the output folder)})``."""
+    from tests.prestart import Prestarted
+
+    cases = {}
+    for i, content in enumerate(REAL_PROCESS_FILES):
+        d = tmp_path_factory.mktemp(f"bad-file-{i}")
+        (d / "bad.h5").write_bytes(content)
+        cases[i] = (d / "bad.h5", d / "a")
+    with Prestarted({i: ("analyze", path, "--out", out) for i, (path, out) in cases.items()}, workers=1) as started:
+        yield started, cases
+
+
+@pytest.mark.parametrize("case", range(len(REAL_PROCESS_FILES)), ids=["content0", "content1", "content2"])
+def test_bad_file_through_a_real_process(real_processes, case):
+    started, cases = real_processes
+    proc, (path, out) = started[case], cases[case]
+    assert path.read_bytes() == REAL_PROCESS_FILES[case]
+    assert_clean_rejection(proc.returncode, proc.stderr, [out])
     assert str(path) in proc.stderr
