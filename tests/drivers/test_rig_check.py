@@ -85,16 +85,36 @@ def _rig_file(tmp_path, backend_table: str) -> str:
     return str(path)
 
 
-def test_check_on_the_simulated_rig_passes(rig_cli, tmp_path):
-    proc = rig_cli("check", "--duration", "2", "--out", tmp_path / "c.json", "--record", tmp_path / "c.h5")
+@pytest.fixture(scope="module")
+def sim_checks(tmp_path_factory):
+    """The `rig check` processes on the simulated rig and the bad-input ones, all independent:
+    run two at a time (tests/prestart.py) and all finished before the first test that uses them,
+    so none runs beside the bmcm stand-in's software-timed output. ``(started, folders)``."""
+    from tests.prestart import Prestarted
+
+    folders = {name: tmp_path_factory.mktemp(name) for name in ("sim-pass", "sim-fault", "bad")}
+    d = folders["sim-pass"]
+    jobs = {"pass": ("check", "--duration", "2", "--out", d / "c.json", "--record", d / "c.h5")}
+    d = folders["sim-fault"]
+    rig = _rig_file(d, '[[backend.sim.faults]]\nkind = "dead_channel"\nchannel = "bogie_front_z"\nat_s = 0.0')
+    jobs["fault"] = ("check", "--rig", rig, "--duration", "2", "--record", d / "c.h5")
+    jobs["bad level"] = ("check", "--level-v", "0")
+    jobs["bad rig"] = ("check", "--rig", folders["bad"] / "missing.toml")
+    with Prestarted(jobs) as started:
+        done = {name: started[name] for name in jobs}
+    return done, folders
+
+
+def test_check_on_the_simulated_rig_passes(sim_checks):
+    procs, folders = sim_checks
+    proc, tmp_path = procs["pass"], folders["sim-pass"]
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads((tmp_path / "c.json").read_text())
     assert report["faults"] == [] and len(report["channels"]) == 5
 
 
-def test_check_names_a_faulty_accelerometer_on_the_simulated_rig(rig_cli, tmp_path):
-    rig = _rig_file(tmp_path, '[[backend.sim.faults]]\nkind = "dead_channel"\nchannel = "bogie_front_z"\nat_s = 0.0')
-    proc = rig_cli("check", "--rig", rig, "--duration", "2", "--record", tmp_path / "c.h5")
+def test_check_names_a_faulty_accelerometer_on_the_simulated_rig(sim_checks):
+    proc = sim_checks[0]["fault"]
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "FAULT bogie_front_z" in proc.stdout
     assert "FAULT carbody_centre_z" not in proc.stdout
@@ -154,10 +174,10 @@ def test_check_on_the_bmcm_stand_in_with_correct_wiring_accepts_the_loopbacks(ri
     assert report["output_timing"]["updates"] > 0 and proc.returncode == 1   # tones are not responses
 
 
-def test_check_bad_input_is_one_line_exit_2(rig_cli, tmp_path):
-    proc = rig_cli("check", "--level-v", "0")
+def test_check_bad_input_is_one_line_exit_2(sim_checks):
+    proc = sim_checks[0]["bad level"]
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
-    proc = rig_cli("check", "--rig", tmp_path / "missing.toml")
+    proc = sim_checks[0]["bad rig"]
     assert proc.returncode == 2 and "missing.toml" in proc.stderr
 
 

@@ -1,5 +1,7 @@
 """`rig analyze --out`: outputs stay inside the output folder whatever the input files are called,
-and nothing is written through a symbolic link (real processes, a real recorded session)."""
+and nothing is written through a symbolic link (real processes, a real recorded session). The
+module's processes are independent: the ``procs`` fixture lays out each test's folder and starts
+them all up front, two at a time (tests/prestart.py)."""
 from __future__ import annotations
 
 import json
@@ -9,10 +11,47 @@ from pathlib import Path
 import pytest
 
 from rig.out_paths import OutputPathError, folder_names, write_text_nofollow
+from tests.prestart import Job, Prestarted
+
+INPUT_NAMES = ["a.h5", "...h5", ".h5", "a b;$(x).h5"]
 
 @pytest.fixture(scope="module")
 def session_file(campaign_bases) -> Path:
     return campaign_bases["completed"]
+
+
+@pytest.fixture(scope="module")
+def procs(session_file, tmp_path_factory):
+    """Each test's folder (``folders[test]``) laid out as the test describes, and its processes
+    started; ``(started, folders)``."""
+    folders = {name: tmp_path_factory.mktemp(name) for name in ("names", "out-link", "links-inside")}
+    d = folders["names"]  # input names that look like paths
+    (d / "in").mkdir()
+    for n in INPUT_NAMES:
+        shutil.copy(session_file, d / "in" / n)
+    (d / "work").mkdir()
+    d = folders["out-link"]  # --out a symbolic link, to a folder and dangling
+    (d / "target").mkdir()
+    (d / "link").symlink_to(d / "target", target_is_directory=True)
+    (d / "dangling").symlink_to(d / "elsewhere")
+    d = folders["links-inside"]  # symbolic links inside --out
+    (d / "victim.txt").write_text("user data")
+    (d / "out").mkdir()
+    (d / "out" / "summary.json").symlink_to(d / "victim.txt")
+    (d / "victim-dir").mkdir()
+    (d / "multi").mkdir()
+    (d / "multi" / "completed-2").symlink_to(d / "victim-dir", target_is_directory=True)
+    names, link, inside = folders["names"], folders["out-link"], folders["links-inside"]
+    jobs = {"names": Job(("analyze", *[names / "in" / n for n in INPUT_NAMES], "--out", names / "work" / "D",
+                          "--no-figures"), cwd=names / "work"),
+            "out link": ("analyze", session_file, "--out", link / "link", "--no-figures"),
+            "out dangling": ("analyze", session_file, "--out", link / "dangling", "--no-figures"),
+            # --overwrite: the folder's earlier results may be replaced, but never through a symbolic link
+            "inside one": ("analyze", session_file, "--out", inside / "out", "--no-figures", "--overwrite"),
+            "inside multi": ("analyze", session_file, session_file, "--out", inside / "multi", "--no-figures",
+                             "--overwrite")}
+    with Prestarted(jobs) as started:
+        yield started, folders
 
 
 def refused(proc, *fragments):
@@ -27,16 +66,11 @@ def tree(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")}
 
 
-def test_input_names_cannot_lead_outputs_out_of_the_folder(session_file, rig_cli, tmp_path):
-    inputs = tmp_path / "in"
-    inputs.mkdir()
-    names = ["a.h5", "...h5", ".h5", "a b;$(x).h5"]
-    for n in names:
-        shutil.copy(session_file, inputs / n)
-    work = tmp_path / "work"
-    work.mkdir()
+def test_input_names_cannot_lead_outputs_out_of_the_folder(procs):
+    started, folders = procs
+    names, inputs, work = INPUT_NAMES, folders["names"] / "in", folders["names"] / "work"
     out = work / "D"
-    proc = rig_cli("analyze", *[inputs / n for n in names], "--out", out, "--no-figures", cwd=work)
+    proc = started["names"]
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in work.iterdir()) == ["D"], "something was written beside --out"
     assert sorted(p.name for p in inputs.iterdir()) == sorted(names), "something was written beside the inputs"
@@ -55,38 +89,27 @@ def test_folder_names_are_safe_and_unique():
         assert n and not n.startswith(".") and "/" not in n and len(n) <= 110 and n.isascii()
 
 
-def test_out_that_is_a_symlink_is_refused(session_file, rig_cli, tmp_path):
-    target = tmp_path / "target"
-    target.mkdir()
-    link = tmp_path / "link"
-    link.symlink_to(target, target_is_directory=True)
-    refused(rig_cli("analyze", session_file, "--out", link, "--no-figures"), str(link), "symbolic link")
-    dangling = tmp_path / "dangling"
-    dangling.symlink_to(tmp_path / "elsewhere")
-    refused(rig_cli("analyze", session_file, "--out", dangling, "--no-figures"), "symbolic link")
+def test_out_that_is_a_symlink_is_refused(procs):
+    started, folders = procs
+    tmp_path = folders["out-link"]
+    target, link = tmp_path / "target", tmp_path / "link"
+    refused(started["out link"], str(link), "symbolic link")
+    refused(started["out dangling"], "symbolic link")
     assert list(target.iterdir()) == [] and not (tmp_path / "elsewhere").exists()
     assert not list(tmp_path.glob(".*staging*"))
 
 
-def test_symlinks_inside_out_are_not_followed(session_file, rig_cli, tmp_path):
-    victim = tmp_path / "victim.txt"
-    victim.write_text("user data")
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "summary.json").symlink_to(victim)
+def test_symlinks_inside_out_are_not_followed(procs):
+    started, folders = procs
+    tmp_path = folders["links-inside"]
+    victim, out = tmp_path / "victim.txt", tmp_path / "out"
     # --overwrite: the folder's earlier results may be replaced, but never through a symbolic link
-    refused(rig_cli("analyze", session_file, "--out", out, "--no-figures", "--overwrite"), "summary.json",
-            "symbolic link")
+    refused(started["inside one"], "summary.json", "symbolic link")
     assert victim.read_text() == "user data"
     assert tree(out) == {"summary.json"}, "partial output left behind"
 
-    victim_dir = tmp_path / "victim-dir"
-    victim_dir.mkdir()
-    multi = tmp_path / "multi"
-    multi.mkdir()
-    (multi / "completed-2").symlink_to(victim_dir, target_is_directory=True)
-    proc = rig_cli("analyze", session_file, session_file, "--out", multi, "--no-figures", "--overwrite")
-    refused(proc, "completed-2", "symbolic link")
+    victim_dir, multi = tmp_path / "victim-dir", tmp_path / "multi"
+    refused(started["inside multi"], "completed-2", "symbolic link")
     assert list(victim_dir.iterdir()) == []
     assert tree(multi) == {"completed-2"}
 
