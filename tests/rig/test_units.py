@@ -1,5 +1,6 @@
 """Channel units: a closed list normalised to SI at load (drivers/units.py). A carbody
-accelerometer recorded in g gives the same a_w and model error as in m/s^2."""
+accelerometer recorded in g gives the same a_w and model error as in m/s^2. Independent real
+processes (the two recordings; the refusals) run two at a time (tests/prestart.py)."""
 from __future__ import annotations
 
 import json
@@ -8,9 +9,10 @@ import re
 import h5py
 import pytest
 
-from rig_processes import run_rig
+from rig_processes import ROOT, run_rig
 from drivers import units
 from rig.config import default_path
+from tests.prestart import Job, Prestarted
 
 G0 = 9.80665
 
@@ -29,17 +31,20 @@ def rig_with_carbody(tmp_path, name: str, unit: str, sensitivity: float, abort_p
     return path
 
 
-def record(tmp_path, name, rig):
-    out = tmp_path / f"{name}.h5"
-    run = run_rig("run", "--rig", rig, "--duration", "12", "--out", out, "--no-plot")
-    assert run.returncode == 0, run.stderr
-    return out
+def record(tmp_path, rigs: dict) -> list:
+    """One session per ``{name: rig TOML}``, the recordings side by side; the files."""
+    outs = {name: tmp_path / f"{name}.h5" for name in rigs}
+    with Prestarted({name: Job(("run", "--rig", rig, "--duration", "12", "--out", outs[name], "--no-plot"), cwd=ROOT)
+                     for name, rig in rigs.items()}) as started:
+        for name in rigs:
+            assert started[name].returncode == 0, (name, started[name].stderr)
+    return list(outs.values())
 
 
 def test_a_channel_in_g_gives_the_same_a_w_and_model_error_as_in_m_s2(tmp_path):
     # 1 V/g is 1/9.80665 V per m/s^2: the same accelerometer, configured both ways
-    f_g = record(tmp_path, "g", rig_with_carbody(tmp_path, "g", "g", 1.0, 0.9 / G0))
-    f_si = record(tmp_path, "si", rig_with_carbody(tmp_path, "si", "m/s^2", 1.0 / G0, 0.9))
+    f_g, f_si = record(tmp_path, {"g": rig_with_carbody(tmp_path, "g", "g", 1.0, 0.9 / G0),
+                                  "si": rig_with_carbody(tmp_path, "si", "m/s^2", 1.0 / G0, 0.9)})
     with h5py.File(f_g, "r") as f:  # the file keeps the unit and sensitivity as configured
         names = [str(x) for x in f["ai"].attrs["names"]]
         i = names.index("carbody_centre_z")
@@ -65,22 +70,41 @@ def test_a_channel_in_g_gives_the_same_a_w_and_model_error_as_in_m_s2(tmp_path):
     assert rows["g"]["a_w"] == pytest.approx(rows["si"]["a_w"], rel=1e-9)
 
 
-@pytest.mark.parametrize("unit", ["furlong/fortnight^2", "", "G"])
-def test_an_unknown_or_missing_unit_in_the_config_is_one_line_exit_2(tmp_path, unit):
-    rig = rig_with_carbody(tmp_path, "bad", unit, 1.0, 0.9)
-    out = tmp_path / "s.h5"
-    proc = run_rig("run", "--rig", rig, "--duration", "5", "--out", out)
+BAD_UNITS = ["furlong/fortnight^2", "", "G"]
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """The `rig run` refusals of the config tests below, started together two at a time;
+    ``(started, folders)`` with the keys ``unit <u>`` and ``missing key``."""
+    folders, jobs = {}, {}
+    for unit in BAD_UNITS:
+        d = folders[f"unit {unit}"] = tmp_path_factory.mktemp("bad-unit")
+        rig = rig_with_carbody(d, "bad", unit, 1.0, 0.9)
+        jobs[f"unit {unit}"] = Job(("run", "--rig", rig, "--duration", "5", "--out", d / "s.h5"), cwd=ROOT)
+    d = folders["missing key"] = tmp_path_factory.mktemp("missing-unit")
+    (d / "rig.toml").write_text(default_path("sim-rig.toml").read_text().replace('unit = "m/s^2"\n', "", 1))
+    jobs["missing key"] = Job(("run", "--rig", d / "rig.toml", "--duration", "5", "--out", d / "s.h5"), cwd=ROOT)
+    with Prestarted(jobs) as started:
+        yield started, folders
+
+
+@pytest.mark.parametrize("unit", BAD_UNITS)
+def test_an_unknown_or_missing_unit_in_the_config_is_one_line_exit_2(refusals, unit):
+    started, folders = refusals
+    out = folders[f"unit {unit}"] / "s.h5"
+    assert f'unit = "{unit}"' in (out.parent / "bad.toml").read_text()
+    proc = started[f"unit {unit}"]
     assert proc.returncode == 2
     (line,) = proc.stderr.strip().splitlines()
     assert "channels[0]" in line and "unit" in line and "m/s^2" in line  # names the key and the known units
     assert not out.exists()
 
 
-def test_a_missing_unit_key_is_refused(tmp_path):
-    text = default_path("sim-rig.toml").read_text().replace('unit = "m/s^2"\n', "", 1)
-    rig = tmp_path / "rig.toml"
-    rig.write_text(text)
-    proc = run_rig("run", "--rig", rig, "--duration", "5", "--out", tmp_path / "s.h5")
+def test_a_missing_unit_key_is_refused(refusals):
+    started, folders = refusals
+    assert (folders["missing key"] / "rig.toml").read_text() != default_path("sim-rig.toml").read_text()
+    proc = started["missing key"]
     assert proc.returncode == 2 and "missing required key 'unit'" in proc.stderr, proc.stderr
 
 
