@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tempfile
 
 import numpy as np
 import pytest
@@ -146,31 +145,13 @@ print(json.dumps(done))
 """
 
 
-@pytest.fixture(scope="module", autouse=True)
-def pages_child(default_session_file, tmp_path_factory):
-    """The _PAGES process, started with the module's first test: it writes its pages on the
-    second core while the import probes above run; :func:`written_pages` waits for it."""
-    out = tmp_path_factory.mktemp("pages")
-    logs = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")  # no pipe to fill unread
-    proc = subprocess.Popen([sys.executable, "-c", _PAGES, str(default_session_file), str(out)], env=rig_env(),
-                            stdout=logs[0], stderr=logs[1], text=True, stdin=subprocess.DEVNULL)
-    yield out, proc, logs
-    if proc.poll() is None:  # its tests deselected
-        proc.kill()
-        proc.wait()
-
-
 @pytest.fixture(scope="module")
-def written_pages(pages_child):
-    out, proc, logs = pages_child
-    try:
-        proc.wait(timeout=300)
-    finally:
-        proc.kill()
-        proc.wait()
-    stdout, stderr = (f.seek(0) or f.read() for f in logs)
-    assert proc.returncode == 0, stderr[-2000:]
-    return out, json.loads(stdout.strip().splitlines()[-1])
+def written_pages(default_session_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pages")
+    proc = subprocess.run([sys.executable, "-c", _PAGES, str(default_session_file), str(out)], env=rig_env(),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out, json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _pixels(path):
