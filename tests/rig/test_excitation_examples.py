@@ -1,5 +1,6 @@
 """Every example session of examples/excitation-*.toml runs end to end on the simulated rig
-(`rig run FILE --duration S`) and its file is analysed by `rig analyze` (real processes)."""
+(`rig run FILE --duration S`) and its file is analysed by `rig analyze` (real processes; the
+random session first, which the replay plays back, then the other three side by side)."""
 from __future__ import annotations
 
 import json
@@ -14,13 +15,20 @@ KINDS = {"random": "random", "sweep": "sweep", "track-file": "track_file", "repl
 
 
 def test_each_kind_runs_and_is_analysed(tmp_path, rig_cli):
+    from tests.prestart import Job, Prestarted
+
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     assert {p.stem.removeprefix("excitation-") for p in (ROOT / "examples").glob("excitation-*.toml")} == set(KINDS)
+    outs = {stem: tmp_path / "rig-output" / f"{'random' if kind == 'random' else stem}.h5"
+            for stem, kind in KINDS.items()}
+    argv = {stem: ("run", tmp_path / "examples" / f"excitation-{stem}.toml", "--duration",
+                   "12" if kind == "random" else "6", "--out", outs[stem], "--no-plot") for stem, kind in KINDS.items()}
+    done = {"random": rig_cli(*argv["random"], cwd=tmp_path)}  # first: replay plays its recording back
+    with Prestarted({stem: Job(argv[stem], cwd=tmp_path) for stem in KINDS if stem != "random"}) as started:
+        done.update({stem: started[stem] for stem in KINDS if stem != "random"})  # the others side by side
     files = []
-    for stem, kind in KINDS.items():  # random first: replay plays its recording back
-        out = tmp_path / "rig-output" / f"{'random' if kind == 'random' else stem}.h5"
-        proc = rig_cli("run", tmp_path / "examples" / f"excitation-{stem}.toml", "--duration", "12" if kind == "random" else "6",
-                       "--out", out, "--no-plot", cwd=tmp_path)
+    for stem, kind in KINDS.items():
+        out, proc = outs[stem], done[stem]
         assert proc.returncode == 0, (stem, proc.stdout + proc.stderr)
         with h5py.File(out, "r") as h5:
             assert h5.attrs["status"] == "completed" and h5.attrs["excitation_kind"] == kind
