@@ -98,6 +98,7 @@ class SessionSection:
     seed: int = 1
     ramp_s: float = 2.0
     ramp_down_max_s: float = 0.5
+    max_input_lag_s: float = 1.0  # real time: an input further behind the device aborts (docs/safety.md)
 
 
 @dataclass(frozen=True)

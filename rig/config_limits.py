@@ -38,6 +38,7 @@ RANGES = {
     ("session", "sample_rate_hz"): (100.0, 200_000.0, True, "Hz"),
     ("session", "ramp_s"): (0.0, 60.0, True, "s"),
     ("session", "ramp_down_max_s"): (0.0, 5.0, False, "s"),
+    ("session", "max_input_lag_s"): (0.0, 10.0, False, "s"),
     ("session", "seed"): (0, INT64[1], True, ""),
     ("excitation", "speed_kmh"): (0.0, 1000.0, False, "km/h"),
     ("excitation", "fra_k"): (0.0, 10.0, False, ""),

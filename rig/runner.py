@@ -126,7 +126,8 @@ def run_prepared(prepared: PreparedSession, progress: bool = False, runner_hook=
             raise ConfigError(str(exc)) from None
         runner = SessionRunner(backend, recorder, prepared.excitation, cfg.n_samples, cfg.session.sample_rate_hz,
                                cfg.session.block_size, cfg.session.ramp_s, cfg.session.ramp_down_max_s,
-                               channel_limits(cfg), live_bus=prepared.live_bus, **(runner_options or {}))
+                               channel_limits(cfg), live_bus=prepared.live_bus,
+                               **{"max_input_lag_s": cfg.session.max_input_lag_s, **(runner_options or {})})
         if runner_hook is not None:
             runner_hook(runner)
         printer = None

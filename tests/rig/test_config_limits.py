@@ -24,6 +24,7 @@ CASES = {
     "sensitivity inf": ("rig", "sensitivity_v_per_unit = 1.0", "sensitivity_v_per_unit = inf", "sensitivity_v_per_unit",
                         "V/unit"),
     "ramp down 1000": ("session", "", "ramp_down_max_s = 1000.0\n", "ramp_down_max_s", "(0, 5] s"),
+    "input lag 0": ("session", "", "max_input_lag_s = 0.0\n", "max_input_lag_s", "(0, 10] s"),
     "block 2e8": ("session", "", "block_size = 200000000\n", "block_size", "[1, 2000]"),
     "rate 1e-9": ("session", "", "sample_rate_hz = 1e-9\n", "sample_rate_hz", "[100, 200000] Hz"),
     "ramp nan": ("session", "ramp_s = 0.2\n", "ramp_s = nan\n", "ramp_s", "[0, 60] s"),

@@ -14,6 +14,7 @@ import time
 
 import h5py
 import numpy as np
+import pytest
 
 from rig.config import load_config
 from rig.play_clock import PlayClock
@@ -55,13 +56,13 @@ def test_the_estimate_never_overstates_the_device_and_follows_the_on_time_reads(
     assert slow.played(now + until + 1e-9) >= a + 500 > slow.played(now + until - 1e-3)
 
 
-def _session(tmp_path, duration_s, stall, abort_after_s=None):
+def _session(tmp_path, duration_s, stall, abort_after_s=None, overrides=None):
     """A real-time session on the default simulated rig whose input thread runs ``stall(t_s)``
     after every block (``t_s``: session time of the block's end). With ``abort_after_s`` another
     thread requests an abort that long into the first stall. Returns the result, the runner, the
     output's largest lead over the device before any abort (samples), the abort request's sample on the device
     clock, the file and the config."""
-    cfg = load_config(None, None, {"session.duration_s": duration_s})
+    cfg = load_config(None, None, {"session.duration_s": duration_s, **(overrides or {})})
     out = tmp_path / "s.h5"
     box = {"lead": 0, "request": None}
 
@@ -132,13 +133,18 @@ def test_an_abort_while_the_input_is_late_still_reaches_zero_within_the_ramp_bud
     assert np.all(np.concatenate(list(sim.played_tail))[-1] == 0.0) and not sim.amplifier_enabled
 
 
-def test_an_input_that_stays_behind_ends_the_session(tmp_path):
+@pytest.mark.parametrize("limit_s", [None, 0.6])
+def test_an_input_that_stays_behind_ends_the_session(tmp_path, limit_s):
     def stall(t_s, dry_run=False):
         if t_s >= 1.0 and not dry_run:
             time.sleep(0.17)  # 0.17 s of work per 0.1 s block: the input falls 0.07 s further behind each block
-    result, runner, lead, _, out, cfg = _session(tmp_path, 8.0, stall)
+    overrides = {} if limit_s is None else {"session.max_input_lag_s": limit_s}
+    result, runner, lead, _, out, cfg = _session(tmp_path, 8.0, stall, overrides=overrides)
     assert result.status == "aborted" and result.abort_kind == "input-lag", result.abort_reason
-    assert "behind the device" in result.abort_reason and "limit is 1 s" in result.abort_reason
+    limit = 1.0 if limit_s is None else limit_s  # the default of [session] max_input_lag_s
+    assert "behind the device" in result.abort_reason and f"limit is {limit:g} s" in result.abort_reason
+    lag_s = float(result.abort_reason.split("input: ")[1].split(" s behind")[0])
+    assert limit < lag_s < limit + 0.3  # ended at the first block past the limit
     assert lead <= runner.lead_samples + BLOCK
     with h5py.File(out, "r") as f:
         assert f.attrs["status"] == "aborted" and "behind the device" in f.attrs["abort_reason"]
