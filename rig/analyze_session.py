@@ -1,7 +1,7 @@
 """Offline analysis of session files: spectra, FRFs, model comparison, full-scale comfort.
 
-One pass over the file in large blocks (:func:`rig.session_blocks.iter_channel_blocks`) feeds a Welch
-cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
+One pass over the file in large blocks (read ahead on a thread, :mod:`rig.block_pipeline`) feeds
+a Welch cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
 ``scipy.signal.welch``/``csd`` for the recorded parameters), running moments and the
 streamed W_b 5-s rms values (:mod:`analysis.streaming_comfort`); memory does not depend on
 the file size. From the CSD matrix of the analysed channels come each channel's PSD, the
@@ -38,7 +38,8 @@ from rig.out_paths import check_out_dir, folder_names, place, write_text_nofollo
 from rig.progress import StageProgress
 from rig.discrepancy import compare_channel
 from rig.session_file import SessionFile, SessionFileError, attr_text as _text, open_session
-from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, block_rows, iter_channel_blocks
+from rig.block_pipeline import ReadAhead
+from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, block_rows
 
 COMPARISON_BAND_HZ = (3.0, 20.0)
 PROGRESS_MIN_CHUNKS = 16  # files of fewer blocks (~4 M samples) are read without a progress report
@@ -136,13 +137,17 @@ def stream(sf: SessionFile, cols: list[int], options: AnalysisOptions = Analysis
     moments = MomentAccumulator(len(cols))
     interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
     n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
+
+    def side(start: int, block: np.ndarray) -> None:  # on the reader thread, in file order
+        moments.feed_channels(block)
+        if interval_rms is not None:
+            interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
+
     with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
-                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
-        for start, block in iter_channel_blocks(sf, cols, options.chunk_samples):  # (n_cols, n), reused buffer
+                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress, \
+            ReadAhead(sf, cols, options.chunk_samples, side) as blocks:  # only a large file is worth a bar
+        for start, block in blocks:  # (n_cols, n), valid until the next one
             acc.feed_channels(block)
-            moments.feed_channels(block)
-            if interval_rms is not None:
-                interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
             progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
     return acc, moments, interval_rms
 

@@ -33,26 +33,51 @@ def iter_channel_blocks(sf: SessionFile, columns: list[int] | None = None,
     """Yield ``(start, block)`` over the recorded samples; ``block`` (n_cols, n) float64 in SI
     engineering units of ``columns`` (default: all), a view of a reused buffer (see the module
     docstring). A read failure raises :class:`SessionFileError` naming the file and the rows."""
-    ai = sf.h5["ai"]
-    cols = list(range(ai.shape[1])) if columns is None else list(columns)
-    rows = block_rows(sf, block_samples)
-    rows = min(rows, max(1, sf.n_samples))
-    raw = np.empty((rows, ai.shape[1]), dtype=np.float32)
-    out = np.empty((len(cols), rows))
-    sens = np.asarray(sf.sensitivity, dtype=float)[cols][:, None]
-    all_cols = cols == list(range(ai.shape[1]))
-    for start in range(0, sf.n_samples, rows):
-        stop = min(start + rows, sf.n_samples)
+    reader = BlockReader(sf, columns, block_samples)
+    out = reader.new_buffer()
+    for start in range(0, sf.n_samples, reader.rows):
+        yield start, reader.read(start, out)
+
+
+class BlockReader:
+    """Reads the rows ``[start, start + rows)`` of ``/ai`` into a caller's channel-major buffer:
+    the one read-and-convert step of :func:`iter_channel_blocks` (and of
+    :mod:`rig.block_pipeline`). ``rows``: rows per block (whole HDF5 chunks, at most the
+    recorded samples); ``piece_rows``: rows per ``read_direct`` call (the whole block by default;
+    smaller pieces hold h5py's lock for shorter spans)."""
+
+    def __init__(self, sf: SessionFile, columns: list[int] | None = None,
+                 block_samples: int = DEFAULT_BLOCK_SAMPLES, piece_rows: int | None = None):
+        self.sf = sf
+        self.ai = sf.h5["ai"]
+        self.cols = list(range(self.ai.shape[1])) if columns is None else list(columns)
+        self.rows = min(block_rows(sf, block_samples), max(1, sf.n_samples))
+        self.piece_rows = self.rows if piece_rows is None else max(1, min(int(piece_rows), self.rows))
+        self._raw = np.empty((self.rows, self.ai.shape[1]), dtype=np.float32)  # one per reader (one thread)
+        self._sens = np.asarray(sf.sensitivity, dtype=float)[self.cols][:, None]
+        self._all_cols = self.cols == list(range(self.ai.shape[1]))
+
+    def new_buffer(self) -> np.ndarray:
+        """An output buffer (n_cols, rows) float64 for :meth:`read`."""
+        return np.empty((len(self.cols), self.rows))
+
+    def read(self, start: int, out: np.ndarray) -> np.ndarray:
+        """The block at ``start`` in SI units into ``out`` (from :meth:`new_buffer`); returns the
+        view ``out[:, :n]`` (n = rows, fewer at the end). A read failure raises
+        :class:`SessionFileError` naming the file and the rows."""
+        stop = min(start + self.rows, self.sf.n_samples)
         n = stop - start
         try:
-            if ai.dtype == np.float32:
-                ai.read_direct(raw, np.s_[start:stop], np.s_[0:n])
-                got = raw[:n]
+            if self.ai.dtype == np.float32:
+                for a in range(0, n, self.piece_rows):
+                    b = min(a + self.piece_rows, n)
+                    self.ai.read_direct(self._raw, np.s_[start + a:start + b], np.s_[a:b])
+                got = self._raw[:n]
             else:  # not the recorder's dtype: the ordinary (allocating) read
-                got = np.asarray(ai[start:stop], dtype=float)
+                got = np.asarray(self.ai[start:stop], dtype=float)
         except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage
-            raise SessionFileError(f"{sf.path}: cannot read /ai rows {start}-{stop} "
+            raise SessionFileError(f"{self.sf.path}: cannot read /ai rows {start}-{stop} "
                                    f"({type(exc).__name__}: {str(exc)[:100]})") from None
-        src = got if all_cols else got[:, cols]
-        np.divide(src.T, sens, out=out[:, :n])
-        yield start, out[:, :n]
+        src = got if self._all_cols else got[:, self.cols]
+        np.divide(src.T, self._sens, out=out[:, :n])
+        return out[:, :n]
