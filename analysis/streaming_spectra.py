@@ -100,28 +100,53 @@ class CsdAccumulator:
         if block.ndim != 2 or block.shape[0] != self.m:
             raise ValueError(f"channel-major block must have shape ({self.m}, n), got {block.shape}")
         n = block.shape[1]
+        slot = self.reserve(n)
+        if self.detrend == "constant":
+            np.subtract(block, self._offset_of(block), out=slot)
+        else:
+            slot[...] = block
+        self._fill += n
         self.n_samples += n
-        need = self._fill + n
-        if need > self._buf.shape[1]:  # grows to nperseg + the largest block, then stays
-            grown = np.empty((self.m, max(need, self.nperseg + n)))
+
+    def reserve(self, n: int) -> np.ndarray:
+        """The (m, n) view of the pending buffer right behind the pending samples: write the next
+        ``n`` samples there (e.g. converted straight from the file, no copy), then :meth:`commit`."""
+        need = self._fill + int(n)
+        if need > self._buf.shape[1]:  # grows to what is pending at most (x 2), then stays
+            grown = np.empty((self.m, max(need, self.nperseg + n, 2 * self._buf.shape[1])))
             grown[:, :self._fill] = self._buf[:, :self._fill]
             self._buf = grown
-        if self.detrend == "constant":
-            if self._offset is None:
-                mu = block.mean(axis=1, keepdims=True) if n else np.zeros((self.m, 1))
-                self._offset = np.where(np.isfinite(mu), mu, 0.0)  # any constant is exact; NaN/inf are not
-            np.subtract(block, self._offset, out=self._buf[:, self._fill:need])
-        else:
-            self._buf[:, self._fill:need] = block
-        self._fill = need
+        return self._buf[:, self._fill:need]
 
-    def consume(self) -> None:
+    def commit(self, n: int) -> None:
+        """The ``n`` samples written into :meth:`reserve`'s view follow the previous ones (that view
+        is changed in place: the per-channel offset of the constant detrend is removed)."""
+        slot = self._buf[:, self._fill:self._fill + int(n)]
+        if self.detrend == "constant":
+            np.subtract(slot, self._offset_of(slot), out=slot)
+        self._fill += slot.shape[1]
+        self.n_samples += slot.shape[1]
+
+    def _offset_of(self, first: np.ndarray) -> np.ndarray:
+        """The per-channel offset (m, 1) removed from every sample: the first samples' mean."""
+        if self._offset is None:
+            mu = first.mean(axis=1, keepdims=True) if first.shape[1] else np.zeros((self.m, 1))
+            self._offset = np.where(np.isfinite(mu), mu, 0.0)  # any constant is exact; NaN/inf are not
+        return self._offset
+
+    def consume(self, whole_batches: bool = False) -> None:
         """Second half of :meth:`feed_channels`: every complete segment of the pending samples
-        into the sum; the carry-over (< nperseg samples) stays."""
+        into the sum; the carry-over (< nperseg samples) stays. ``whole_batches``: only as many
+        segments as fill whole batches (the rest waits for more samples: small pieces fed one by
+        one still give full FFT batches); the same sum once everything is consumed."""
         need = self._fill
         if need < self.nperseg:
             return
         n_seg = (need - self.nperseg) // self.step + 1
+        if whole_batches:
+            n_seg -= n_seg % self.batch
+            if n_seg == 0:
+                return
         view = np.lib.stride_tricks.sliding_window_view(self._buf[:, :need], self.nperseg, axis=1)[:, ::self.step]
         for s0 in range(0, n_seg, self.batch):
             self._add_segments(view[:, s0:min(s0 + self.batch, n_seg)])  # (m, b, nperseg)

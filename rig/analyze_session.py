@@ -1,7 +1,7 @@
 """Offline analysis of session files: spectra, FRFs, model comparison, full-scale comfort.
 
-One pass over the file in large blocks (read ahead on a thread, :mod:`rig.block_pipeline`) feeds
-a Welch cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
+One pass over the file in large blocks (:class:`rig.session_blocks.BlockReader`, converted in
+cache-sized pieces) feeds a Welch cross-spectral accumulator (:mod:`analysis.streaming_spectra`, equal to
 ``scipy.signal.welch``/``csd`` for the recorded parameters), running moments and the
 streamed W_b 5-s rms values (:mod:`analysis.streaming_comfort`); memory does not depend on
 the file size. From the CSD matrix of the analysed channels come each channel's PSD, the
@@ -38,10 +38,10 @@ from rig.out_paths import check_out_dir, folder_names, place, write_text_nofollo
 from rig.progress import StageProgress
 from rig.discrepancy import compare_channel
 from rig.session_file import SessionFile, SessionFileError, attr_text as _text, open_session
-from rig.block_pipeline import ReadAhead
-from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, block_rows
+from rig.session_blocks import DEFAULT_BLOCK_SAMPLES, BlockReader, block_rows
 
 COMPARISON_BAND_HZ = (3.0, 20.0)
+PIECE_SAMPLES = 1 << 14  # samples converted and passed on at a time (5 channels: 640 kB, in L2 cache)
 PROGRESS_MIN_CHUNKS = 16  # files of fewer blocks (~4 M samples) are read without a progress report
 COMFORT_CHANNEL_LOCATION = "carbody_centre_z"
 SESSION_KEYS = ("rig_name", "session_name", "backend", "speed_kmh_full_scale", "scale_factor", "track_class", "seed",
@@ -137,18 +137,21 @@ def stream(sf: SessionFile, cols: list[int], options: AnalysisOptions = Analysis
     moments = MomentAccumulator(len(cols))
     interval_rms = StreamingIntervalRms(fs, options.comfort_interval_s) if comfort_idx is not None else None
     n_chunks = -(-sf.n_samples // block_rows(sf, options.chunk_samples))
-
-    def side(start: int, block: np.ndarray) -> None:  # on the reader thread, in file order
-        moments.feed_channels(block)
-        if interval_rms is not None:
-            interval_rms.feed(block[comfort_idx] * scale)  # acceleration scale phi, time scale 1
-
+    reader = BlockReader(sf, cols, options.chunk_samples)  # rows per HDF5 read: whole chunks
     with StageProgress(f"rig analyze {sf.path.name}", n_chunks,
-                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress, \
-            ReadAhead(sf, cols, options.chunk_samples, side) as blocks:  # only a large file is worth a bar
-        for start, block in blocks:  # (n_cols, n), valid until the next one
-            acc.feed_channels(block)
-            progress.advance(f"{(start + block.shape[1]) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+                       quiet=n_chunks < PROGRESS_MIN_CHUNKS) as progress:  # only a large file is worth a bar
+        for start in range(0, sf.n_samples, reader.rows):
+            n = reader.fetch(start)
+            for a in range(0, n, PIECE_SAMPLES):  # pieces that stay in cache through the per-sample passes
+                b = min(a + PIECE_SAMPLES, n)
+                x = reader.convert(a, b, acc.reserve(b - a))  # (n_cols, b - a) SI units, in the CSD's buffer
+                moments.feed_channels(x)
+                if interval_rms is not None:
+                    interval_rms.feed(x[comfort_idx] * scale)  # acceleration scale phi, time scale 1
+                acc.commit(b - a)
+                acc.consume(whole_batches=True)  # the FFTs in full batches only
+            progress.advance(f"{(start + n) / fs:.0f} s of {sf.n_samples / fs:.0f} s")
+    acc.consume()  # the last, partial batch
     return acc, moments, interval_rms
 
 

@@ -39,6 +39,19 @@ def iter_channel_blocks(sf: SessionFile, columns: list[int] | None = None,
         yield start, reader.read(start, out)
 
 
+def _uncached(ai):
+    """``ai`` opened again without a chunk cache: every chunk is read once, in whole, so caching
+    it buys nothing and costs a copy (~10 % of the read time); ``ai`` itself if that fails."""
+    import h5py
+
+    try:
+        dapl = h5py.h5p.create(h5py.h5p.DATASET_ACCESS)
+        dapl.set_chunk_cache(0, 0, 1.0)
+        return h5py.Dataset(h5py.h5d.open(ai.file.id, ai.name.encode(), dapl))
+    except Exception:  # noqa: BLE001 - an optimisation only
+        return ai
+
+
 class BlockReader:
     """Reads the rows ``[start, start + rows)`` of ``/ai`` into a caller's channel-major buffer:
     the one read-and-convert step of :func:`iter_channel_blocks` (and of
@@ -49,13 +62,14 @@ class BlockReader:
     def __init__(self, sf: SessionFile, columns: list[int] | None = None,
                  block_samples: int = DEFAULT_BLOCK_SAMPLES, piece_rows: int | None = None):
         self.sf = sf
-        self.ai = sf.h5["ai"]
+        self.ai = _uncached(sf.h5["ai"])
         self.cols = list(range(self.ai.shape[1])) if columns is None else list(columns)
         self.rows = min(block_rows(sf, block_samples), max(1, sf.n_samples))
         self.piece_rows = self.rows if piece_rows is None else max(1, min(int(piece_rows), self.rows))
         self._raw = np.empty((self.rows, self.ai.shape[1]), dtype=np.float32)  # one per reader (one thread)
         self._sens = np.asarray(sf.sensitivity, dtype=float)[self.cols][:, None]
         self._all_cols = self.cols == list(range(self.ai.shape[1]))
+        self._got = self._raw[:0]
 
     def new_buffer(self) -> np.ndarray:
         """An output buffer (n_cols, rows) float64 for :meth:`read`."""
@@ -65,6 +79,11 @@ class BlockReader:
         """The block at ``start`` in SI units into ``out`` (from :meth:`new_buffer`); returns the
         view ``out[:, :n]`` (n = rows, fewer at the end). A read failure raises
         :class:`SessionFileError` naming the file and the rows."""
+        return self.convert(0, self.fetch(start), out)
+
+    def fetch(self, start: int) -> int:
+        """Read the block at ``start`` (raw volts, kept in the reader); returns its row count n.
+        :meth:`convert` then gives its rows in SI units, all at once or piece by piece."""
         stop = min(start + self.rows, self.sf.n_samples)
         n = stop - start
         try:
@@ -72,12 +91,17 @@ class BlockReader:
                 for a in range(0, n, self.piece_rows):
                     b = min(a + self.piece_rows, n)
                     self.ai.read_direct(self._raw, np.s_[start + a:start + b], np.s_[a:b])
-                got = self._raw[:n]
+                self._got = self._raw[:n]
             else:  # not the recorder's dtype: the ordinary (allocating) read
-                got = np.asarray(self.ai[start:stop], dtype=float)
+                self._got = np.asarray(self.ai[start:stop], dtype=float)
         except Exception as exc:  # noqa: BLE001 - h5py raises OSError/RuntimeError/KeyError on damage
             raise SessionFileError(f"{self.sf.path}: cannot read /ai rows {start}-{stop} "
                                    f"({type(exc).__name__}: {str(exc)[:100]})") from None
-        src = got if self._all_cols else got[:, self.cols]
-        np.divide(src.T, self._sens, out=out[:, :n])
-        return out[:, :n]
+        return n
+
+    def convert(self, a: int, b: int, out: np.ndarray) -> np.ndarray:
+        """Rows ``[a, b)`` of the fetched block in SI units, channel-major into ``out`` (n_cols, >= b - a)
+        float64; returns the view ``out[:, :b - a]``."""
+        src = self._got[a:b] if self._all_cols else self._got[a:b, self.cols]
+        np.divide(src.T, self._sens, out=out[:, :b - a])
+        return out[:, :b - a]
