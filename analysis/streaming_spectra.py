@@ -7,7 +7,8 @@ noverlap``, no boundary extension, no padding, trailing samples that do not fill
 dropped), with the same periodic window (``scipy.signal.get_window``), the same per-segment
 detrend and the same one-sided density scaling. So the result equals scipy's to rounding
 (relative differences ~1e-13; see docs/analysis.md for large offsets), whatever the chunk sizes. Memory: the carry-over of at most
-``nperseg`` samples, one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
+``nperseg`` samples (with ``consume(whole_batches=True)``: at most one batch of segments more),
+one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
 
 How (the work per chunk, no per-segment or per-pair Python loop): the samples are kept
 channel-major, ``(m, n)`` float64, so each segment is a contiguous row of a strided view;
@@ -148,8 +149,10 @@ class CsdAccumulator:
             if n_seg == 0:
                 return
         view = np.lib.stride_tricks.sliding_window_view(self._buf[:, :need], self.nperseg, axis=1)[:, ::self.step]
+        means = self._segment_means(n_seg) if self.detrend == "constant" else None
         for s0 in range(0, n_seg, self.batch):
-            self._add_segments(view[:, s0:min(s0 + self.batch, n_seg)])  # (m, b, nperseg)
+            s1 = min(s0 + self.batch, n_seg)
+            self._add_segments(view[:, s0:s1], None if means is None else means[:, s0:s1])  # (m, b, nperseg)
         self.n_segments += n_seg
         used = n_seg * self.step
         self._buf[:, :need - used] = self._buf[:, used:need]  # the carry-over (numpy handles the overlap)
@@ -165,7 +168,20 @@ class CsdAccumulator:
         w, X, Z = self._bufs
         return w[:, :b], X[:, :b], Z[:, :, :b]
 
-    def _add_segments(self, seg: np.ndarray) -> None:
+    def _segment_means(self, n_seg: int) -> np.ndarray | None:
+        """Means (m, n_seg, 1) of the first ``n_seg`` pending segments, each sample read once: when
+        the step divides the segment (50 % overlap: 2 steps per segment), sums over steps added
+        (for 2 steps the same pairwise sum as ``mean`` over the whole segment); None otherwise."""
+        k, rem = divmod(self.nperseg, self.step)
+        if rem:
+            return None
+        spans = self._buf[:, :(n_seg - 1 + k) * self.step].reshape(self.m, n_seg - 1 + k, self.step).sum(axis=-1)
+        total = spans[:, :n_seg].copy()
+        for i in range(1, k):
+            total += spans[:, i:i + n_seg]
+        return (total / self.nperseg)[:, :, None]
+
+    def _add_segments(self, seg: np.ndarray, means: np.ndarray | None = None) -> None:
         w, X, Z = self._work(seg.shape[1])
         if self.detrend == "linear":
             np.multiply(scipy.signal.detrend(seg, type="linear", axis=-1), self.window, out=w)
@@ -173,7 +189,7 @@ class CsdAccumulator:
             np.multiply(seg, self.window, out=w)
         X = _rfft(w, X)
         if self.detrend == "constant":
-            X[..., self._w_bins] -= seg.mean(axis=-1, keepdims=True) * self._w_f
+            X[..., self._w_bins] -= (seg.mean(axis=-1, keepdims=True) if means is None else means) * self._w_f
         Z[:, :self.m] = X.real.transpose(2, 0, 1)
         Z[:, self.m:] = X.imag.transpose(2, 0, 1)
         self._gram += np.matmul(Z, Z.transpose(0, 2, 1), out=self._gram_batch)  # symmetric: BLAS syrk

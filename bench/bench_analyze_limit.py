@@ -1,8 +1,8 @@
 """[analyze_fft_limit_ratio] The streaming analyzer against the FFT work alone, same data, same run.
 
 A session is generated (:mod:`bench.gen_session`; 2 GB, ``--quick``: 120 MB) and three
-things are timed on it, interleaved (FFT, analyzer, FFT, analyzer; best of each), in this
-process, on one thread each:
+things are timed on it, interleaved (FFT, analyzer, FFT, analyzer, ...: 3 of each, ``--quick``
+4; best of each), in this process, on one thread each:
 
 - **the limit**: the FFT work the analyzer does, alone, on data already in memory: a block
   of the file's ``/ai`` (engineering units, float64, channel-major; 2^22 samples, the whole
@@ -16,7 +16,8 @@ process, on one thread each:
 - **the analyzer**: :func:`rig.analyze_session.stream` on the opened file, the streaming pass
   ``rig analyze`` makes (reading, Welch CSD, moments, W_b series); opening/validating the file
   (its probe child), interpreter start-up, the results (FRFs, coherences, model comparison:
-  :func:`rig.analyze_session.compute` is timed too, in the notes), figures and writing outputs
+  :func:`rig.analyze_session.compute` is timed too, once, after the last analyzer run, in the
+  notes), figures and writing outputs
   are *not* included (they are in the end-to-end figure below).
 - **end to end**: ``python -m rig analyze FILE --no-figures`` in a subprocess (start-up,
   probe, analysis, summary and exports; no figures: ``analyze_mb_per_s`` times it with figures).
@@ -97,7 +98,7 @@ def _time_limit(x: np.ndarray, facts: dict, batch: int) -> dict:
     return {"seconds": seconds, "batch": batch, "samples": passes * x.shape[1]}
 
 
-def _time_analyzer(path: Path) -> dict:
+def _time_analyzer(path: Path, with_compute: bool = True) -> dict:
     from rig.analyze_session import COMFORT_CHANNEL_LOCATION, AnalysisOptions, check_inputs, compute, stream
     from rig.session_file import open_session
 
@@ -109,9 +110,11 @@ def _time_analyzer(path: Path) -> dict:
         comfort = next((k for k, i in enumerate(cols) if sf.locations[i] == COMFORT_CHANNEL_LOCATION), None)
         acc, _, _ = stream(sf, cols, options, comfort)
         t2 = time.perf_counter()
-        compute(sf, options)
+        if with_compute:
+            compute(sf, options)
         t3 = time.perf_counter()
-    return {"seconds": t2 - t1, "compute_s": t3 - t2, "open_s": t1 - t0, "n_segments": acc.n_segments}
+    return {"seconds": t2 - t1, "compute_s": t3 - t2 if with_compute else None, "open_s": t1 - t0,
+            "n_segments": acc.n_segments}
 
 
 def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
@@ -121,9 +124,10 @@ def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
     x, facts = _limit_block(path)
     mb_per_sample = file_mb / facts["n_samples"]
     limits, analyzers = [], []
-    for k in range(max(2, repeats)):  # interleaved; the batch size of the limit alternates 16, 32
+    n_runs = max(2, repeats)
+    for k in range(n_runs):  # interleaved; the batch size of the limit alternates 16, 32
         limits.append(_time_limit(x, facts, (16, 32)[k % 2]))
-        analyzers.append(_time_analyzer(path))
+        analyzers.append(_time_analyzer(path, with_compute=k == n_runs - 1))  # compute (a second pass): once
     block_samples = x.shape[1]
     del x
     lim = min(limits, key=lambda r: r["seconds"] / r["samples"])
@@ -133,8 +137,7 @@ def measure(path: Path, repeats: int = 2, cli: bool = True) -> dict:
            "limit_block_samples": block_samples, "limit_samples_processed": lim["samples"],
            "limit_runs_s": [round(r["seconds"], 3) for r in limits],
            "analyzer_mb_per_s": file_mb / ana["seconds"], "analyzer_s": ana["seconds"], "open_s": ana["open_s"],
-           "compute_mb_per_s": file_mb / min(r["compute_s"] for r in analyzers),
-           "compute_s": min(r["compute_s"] for r in analyzers),
+           "compute_mb_per_s": file_mb / analyzers[-1]["compute_s"], "compute_s": analyzers[-1]["compute_s"],
            "analyzer_runs_s": [round(r["seconds"], 3) for r in analyzers], "n_segments": ana["n_segments"]}
     if cli:
         with tempfile.TemporaryDirectory(prefix="bench-limit-out-") as out_dir:
@@ -157,7 +160,7 @@ def run(quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="bench-analyze-limit-") as tmp:
         path = Path(tmp) / f"session-{int(size_mb)}mb.h5"
         facts = generate(path, size_mb)
-        d = measure(path, repeats=4 if quick else 2)
+        d = measure(path, repeats=4 if quick else 3)
         path.unlink()
     d["generate_s"] = facts["wall_s"]
     notes = (f"{d['file_mb']:.0f} MB session ({d['n_samples'] / d['fs_hz'] / 3600:.2f} h, {d['n_channels']} channels "

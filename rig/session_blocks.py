@@ -6,7 +6,10 @@ sensitivity), but each read goes with ``Dataset.read_direct`` into one prealloca
 buffer of whole HDF5 chunks, and the conversion writes channel-major ``(n_cols, n)`` into one
 preallocated float64 buffer: no allocation per block, and every channel is a contiguous row
 (what the segment FFTs want). The yielded block is a view of that buffer, **overwritten by the
-next block**: use it (or copy it) before advancing the iterator.
+next block**: use it (or copy it) before advancing the iterator. :class:`BlockReader` is that
+read-and-convert step on its own: :meth:`BlockReader.fetch` reads a block, and
+:meth:`BlockReader.convert` writes any rows of it into a caller's buffer (the analyzer converts
+cache-sized pieces straight into its Welch accumulator's buffer).
 """
 from __future__ import annotations
 

@@ -53,6 +53,31 @@ def test_result_does_not_depend_on_chunking():
     np.testing.assert_allclose(pieces.result()[1], whole.result()[1], rtol=1e-12, atol=1e-18)
 
 
+@pytest.mark.parametrize("nperseg,noverlap", [(1024, 768), (1024, None), (1000, 300)])
+def test_pieces_written_in_place_and_whole_batches_equal_scipy(nperseg, noverlap):
+    # reserve/commit (samples written straight into the buffer), FFTs only in whole batches until the
+    # end; 75 % and 50 % overlap take the step-sum segment means, 1000/300 the per-segment mean
+    rng = np.random.default_rng(noverlap or 5)
+    x = rng.standard_normal((3, 25_013)) * [[1.0], [2.0], [0.5]] + [[40.0], [-3.0], [0.0]]
+    p = WelchParams(nperseg, noverlap).resolved(x.shape[1])
+    acc = CsdAccumulator(3, FS, p, max_segments_per_batch=5)
+    pos = 0
+    while pos < x.shape[1]:
+        n = min(int(rng.integers(1, 700)), x.shape[1] - pos)
+        acc.reserve(n)[...] = x[:, pos:pos + n]
+        acc.commit(n)
+        acc.consume(whole_batches=True)
+        assert acc.n_segments % 5 == 0
+        pos += n
+    acc.consume()
+    f, S = acc.result()
+    _, P_ref = scipy.signal.welch(x, fs=FS, axis=1, **p.kwargs())
+    np.testing.assert_allclose(psd_from_csd(S), P_ref.T, rtol=1e-10, atol=0)
+    _, ref = scipy.signal.csd(x[2], x[0], fs=FS, **p.kwargs())
+    np.testing.assert_allclose(S[:, 0, 2], ref, rtol=1e-9, atol=1e-13 * np.abs(ref).max())
+    assert acc.n_segments == (x.shape[1] - p.noverlap) // (p.nperseg - p.noverlap)
+
+
 def test_short_record_is_refused_and_wrong_shape_too():
     acc = CsdAccumulator(2, FS, WelchParams(256).resolved(10_000))
     acc.feed(np.zeros((100, 2)))
