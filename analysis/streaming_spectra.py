@@ -7,7 +7,8 @@ noverlap``, no boundary extension, no padding, trailing samples that do not fill
 dropped), with the same periodic window (``scipy.signal.get_window``), the same per-segment
 detrend and the same one-sided density scaling. So the result equals scipy's to rounding
 (relative differences ~1e-13; see docs/analysis.md for large offsets), whatever the chunk sizes. Memory: the carry-over of at most
-``nperseg`` samples, one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
+``nperseg`` samples (with ``consume(whole_batches=True)``: at most one batch of segments more),
+one chunk and one batch of segments, and the (n_f, 2m, 2m) sum.
 
 How (the work per chunk, no per-segment or per-pair Python loop): the samples are kept
 channel-major, ``(m, n)`` float64, so each segment is a contiguous row of a strided view;
@@ -100,31 +101,58 @@ class CsdAccumulator:
         if block.ndim != 2 or block.shape[0] != self.m:
             raise ValueError(f"channel-major block must have shape ({self.m}, n), got {block.shape}")
         n = block.shape[1]
+        slot = self.reserve(n)
+        if self.detrend == "constant":
+            np.subtract(block, self._offset_of(block), out=slot)
+        else:
+            slot[...] = block
+        self._fill += n
         self.n_samples += n
-        need = self._fill + n
-        if need > self._buf.shape[1]:  # grows to nperseg + the largest block, then stays
-            grown = np.empty((self.m, max(need, self.nperseg + n)))
+
+    def reserve(self, n: int) -> np.ndarray:
+        """The (m, n) view of the pending buffer right behind the pending samples: write the next
+        ``n`` samples there (e.g. converted straight from the file, no copy), then :meth:`commit`."""
+        need = self._fill + int(n)
+        if need > self._buf.shape[1]:  # grows to what is pending at most (x 2), then stays
+            grown = np.empty((self.m, max(need, self.nperseg + n, 2 * self._buf.shape[1])))
             grown[:, :self._fill] = self._buf[:, :self._fill]
             self._buf = grown
-        if self.detrend == "constant":
-            if self._offset is None:
-                mu = block.mean(axis=1, keepdims=True) if n else np.zeros((self.m, 1))
-                self._offset = np.where(np.isfinite(mu), mu, 0.0)  # any constant is exact; NaN/inf are not
-            np.subtract(block, self._offset, out=self._buf[:, self._fill:need])
-        else:
-            self._buf[:, self._fill:need] = block
-        self._fill = need
+        return self._buf[:, self._fill:need]
 
-    def consume(self) -> None:
+    def commit(self, n: int) -> None:
+        """The ``n`` samples written into :meth:`reserve`'s view follow the previous ones (that view
+        is changed in place: the per-channel offset of the constant detrend is removed)."""
+        slot = self._buf[:, self._fill:self._fill + int(n)]
+        if self.detrend == "constant":
+            np.subtract(slot, self._offset_of(slot), out=slot)
+        self._fill += slot.shape[1]
+        self.n_samples += slot.shape[1]
+
+    def _offset_of(self, first: np.ndarray) -> np.ndarray:
+        """The per-channel offset (m, 1) removed from every sample: the first samples' mean."""
+        if self._offset is None:
+            mu = first.mean(axis=1, keepdims=True) if first.shape[1] else np.zeros((self.m, 1))
+            self._offset = np.where(np.isfinite(mu), mu, 0.0)  # any constant is exact; NaN/inf are not
+        return self._offset
+
+    def consume(self, whole_batches: bool = False) -> None:
         """Second half of :meth:`feed_channels`: every complete segment of the pending samples
-        into the sum; the carry-over (< nperseg samples) stays."""
+        into the sum; the carry-over (< nperseg samples) stays. ``whole_batches``: only as many
+        segments as fill whole batches (the rest waits for more samples: small pieces fed one by
+        one still give full FFT batches); the same sum once everything is consumed."""
         need = self._fill
         if need < self.nperseg:
             return
         n_seg = (need - self.nperseg) // self.step + 1
+        if whole_batches:
+            n_seg -= n_seg % self.batch
+            if n_seg == 0:
+                return
         view = np.lib.stride_tricks.sliding_window_view(self._buf[:, :need], self.nperseg, axis=1)[:, ::self.step]
+        means = self._segment_means(n_seg) if self.detrend == "constant" else None
         for s0 in range(0, n_seg, self.batch):
-            self._add_segments(view[:, s0:min(s0 + self.batch, n_seg)])  # (m, b, nperseg)
+            s1 = min(s0 + self.batch, n_seg)
+            self._add_segments(view[:, s0:s1], None if means is None else means[:, s0:s1])  # (m, b, nperseg)
         self.n_segments += n_seg
         used = n_seg * self.step
         self._buf[:, :need - used] = self._buf[:, used:need]  # the carry-over (numpy handles the overlap)
@@ -140,7 +168,20 @@ class CsdAccumulator:
         w, X, Z = self._bufs
         return w[:, :b], X[:, :b], Z[:, :, :b]
 
-    def _add_segments(self, seg: np.ndarray) -> None:
+    def _segment_means(self, n_seg: int) -> np.ndarray | None:
+        """Means (m, n_seg, 1) of the first ``n_seg`` pending segments, each sample read once: when
+        the step divides the segment (50 % overlap: 2 steps per segment), sums over steps added
+        (for 2 steps the same pairwise sum as ``mean`` over the whole segment); None otherwise."""
+        k, rem = divmod(self.nperseg, self.step)
+        if rem:
+            return None
+        spans = self._buf[:, :(n_seg - 1 + k) * self.step].reshape(self.m, n_seg - 1 + k, self.step).sum(axis=-1)
+        total = spans[:, :n_seg].copy()
+        for i in range(1, k):
+            total += spans[:, i:i + n_seg]
+        return (total / self.nperseg)[:, :, None]
+
+    def _add_segments(self, seg: np.ndarray, means: np.ndarray | None = None) -> None:
         w, X, Z = self._work(seg.shape[1])
         if self.detrend == "linear":
             np.multiply(scipy.signal.detrend(seg, type="linear", axis=-1), self.window, out=w)
@@ -148,7 +189,7 @@ class CsdAccumulator:
             np.multiply(seg, self.window, out=w)
         X = _rfft(w, X)
         if self.detrend == "constant":
-            X[..., self._w_bins] -= seg.mean(axis=-1, keepdims=True) * self._w_f
+            X[..., self._w_bins] -= (seg.mean(axis=-1, keepdims=True) if means is None else means) * self._w_f
         Z[:, :self.m] = X.real.transpose(2, 0, 1)
         Z[:, self.m:] = X.imag.transpose(2, 0, 1)
         self._gram += np.matmul(Z, Z.transpose(0, 2, 1), out=self._gram_batch)  # symmetric: BLAS syrk
