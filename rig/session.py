@@ -52,6 +52,14 @@ from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_
 IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
 ZERO_TAIL_SAMPLES = 50
 
+def _hardware_timed(backend) -> bool:
+    """Whether the backend's D/A plays by a hardware clock (its capabilities say so)."""
+    try:
+        return bool(backend.ao.capabilities().hardware_timed)
+    except Exception:  # noqa: BLE001 - a backend that cannot say: count the lead from the reads
+        return False
+
+
 class SessionRunner(RecorderThread):
     """Runs one session; see the module docstring. ``excitation.block(start, n)`` returns
     ``(z0 (n, 2), volts (n, 2))``; ``limits``: one :class:`ChannelLimit` per input channel.
@@ -89,7 +97,9 @@ class SessionRunner(RecorderThread):
         self.queue_wait_s = float(queue_wait_s) if realtime else 600.0
         # Real time: the device plays on while the input is late; the lead counts from its estimated
         # play position, and an input further behind than this aborts (the limits would act on old data)
-        self.clock = PlayClock(self.fs) if realtime else None
+        # (hardware-timed outputs only: a software-timed D/A, bmcm's, plays by its own thread and may
+        # lag the A/D's clock; its lead still counts from the reads)
+        self.clock = PlayClock(self.fs) if realtime and _hardware_timed(backend) else None
         self.max_input_lag_samples = int(round(float(max_input_lag_s) * self.fs))
         self.max_input_lag_seen = 0  # samples: the largest lag of the input behind the play position
         self.state = State.IDLE

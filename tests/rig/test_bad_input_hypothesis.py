@@ -24,6 +24,7 @@ from rig.cli import main
 from rig.config import default_path
 
 MAX_EXAMPLES = 60
+HDF5_EXAMPLES = 40  # each bad file costs rig analyze's HDF5 probe child (~0.5 s); the campaign script runs more
 SETTINGS = dict(max_examples=MAX_EXAMPLES, deadline=None, database=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
@@ -257,7 +258,7 @@ def test_bad_hdf5_files_get_one_clean_line(good_file, capsys, memory_cap):
     data = good_file.read_bytes()
     outcomes = collections.Counter()
 
-    @settings(**SETTINGS)
+    @settings(**dict(SETTINGS, max_examples=HDF5_EXAMPLES))
     @given(case=bad_file_case())
     def check(case):
         kind, draw = case

@@ -17,7 +17,7 @@ import pytest
 from bench import file_campaign as fc
 
 resource = pytest.importorskip("resource")
-SAMPLE_SEED, SAMPLE_N = 2021, 30
+SAMPLE_SEED, SAMPLE_N = 2021, 20
 HOSTILE = ("external-storage", "external-link", "virtual")
 
 

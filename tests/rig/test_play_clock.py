@@ -62,7 +62,7 @@ def _session(tmp_path, duration_s, stall, abort_after_s=None, overrides=None):
     thread requests an abort that long into the first stall. Returns the result, the runner, the
     output's largest lead over the device before any abort (samples), the abort request's sample on the device
     clock, the file and the config."""
-    cfg = load_config(None, None, {"session.duration_s": duration_s, **(overrides or {})})
+    cfg = load_config(None, None, {"session.duration_s": duration_s, "session.ramp_s": 0.5, **(overrides or {})})
     out = tmp_path / "s.h5"
     box = {"lead": 0, "request": None}
 
@@ -109,7 +109,7 @@ def _once(at_s, hold_s):
 
 
 def test_a_burst_of_work_in_the_input_thread_longer_than_the_lead_does_not_starve_the_device(tmp_path):
-    result, runner, lead, _, out, cfg = _session(tmp_path, 4.0, _once(1.5, 0.6))  # lead: 0.3 s
+    result, runner, lead, _, out, cfg = _session(tmp_path, 2.5, _once(1.2, 0.6))  # lead: 0.3 s
     assert result.status == "completed", result.abort_reason
     assert runner.max_input_lag_seen > 0.4 * FS  # the input really fell behind the device
     assert lead <= runner.lead_samples + BLOCK  # and the output stayed within its lead of the device
@@ -120,9 +120,9 @@ def test_a_burst_of_work_in_the_input_thread_longer_than_the_lead_does_not_starv
 
 
 def test_an_abort_while_the_input_is_late_still_reaches_zero_within_the_ramp_budget(tmp_path):
-    result, runner, lead, request, out, cfg = _session(tmp_path, 5.0, _once(1.5, 0.6), abort_after_s=0.3)
+    result, runner, lead, request, out, cfg = _session(tmp_path, 3.0, _once(1.2, 0.6), abort_after_s=0.3)
     assert result.status == "aborted" and result.abort_kind == "interrupt"
-    assert request is not None and 1.5 * FS < request
+    assert request is not None and 1.2 * FS < request
     with h5py.File(out, "r") as f:
         ao = f["ao"][:]
     moving = np.flatnonzero(np.any(ao != 0.0, axis=1))
@@ -139,7 +139,7 @@ def test_an_input_that_stays_behind_ends_the_session(tmp_path, limit_s):
         if t_s >= 1.0 and not dry_run:
             time.sleep(0.17)  # 0.17 s of work per 0.1 s block: the input falls 0.07 s further behind each block
     overrides = {} if limit_s is None else {"session.max_input_lag_s": limit_s}
-    result, runner, lead, _, out, cfg = _session(tmp_path, 8.0, stall, overrides=overrides)
+    result, runner, lead, _, out, cfg = _session(tmp_path, 5.0, stall, overrides=overrides)
     assert result.status == "aborted" and result.abort_kind == "input-lag", result.abort_reason
     limit = 1.0 if limit_s is None else limit_s  # the default of [session] max_input_lag_s
     assert "behind the device" in result.abort_reason and f"limit is {limit:g} s" in result.abort_reason
@@ -153,7 +153,7 @@ def test_an_input_that_stays_behind_ends_the_session(tmp_path, limit_s):
 
 
 def test_on_the_virtual_clock_the_lead_still_counts_from_the_reads(tmp_path):
-    cfg = load_config(None, None, {"session.duration_s": 4.0})
+    cfg = load_config(None, None, {"session.duration_s": 1.0, "session.ramp_s": 0.25})
     box = {}
     result = run_prepared(prepare(cfg, tmp_path / "v.h5"), runner_hook=lambda r: box.setdefault("r", r))
     assert result.status == "completed" and box["r"].clock is None and box["r"].max_input_lag_seen == 0
