@@ -45,15 +45,10 @@ def figures_beside(result: dict, out, also_here=None) -> None:
     (:class:`rig.forked.Claims`), so the two meet wherever the work evens out. Without fork,
     one after the other here. matplotlib is imported before the fork: the child inherits it."""
     from analysis.reproduce_figures import FIGURES
-    from rig.forked import Claims, can_fork, in_two_processes
+    from rig.forked import Claims, in_two_processes
 
     also_here = also_here or (lambda: None)
-    claims = None
-    if can_fork():
-        try:
-            claims = Claims(len(FIGURES))
-        except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
-            claims = None
+    claims = Claims.if_possible(len(FIGURES))
     if claims is None:
         also_here()
         for fn, name in FIGURES:

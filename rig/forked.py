@@ -106,6 +106,17 @@ class Claims:
             struct.pack_into("ii", self._memory, 0, lo + 1 if front else lo, hi if front else hi - 1)
             return item
 
+    @classmethod
+    def if_possible(cls, n: int) -> "Claims | None":
+        """Claims over ``n`` items where a child can be forked and a process-shared lock made;
+        None otherwise (no fork, or a locked-down /dev/shm): the caller then does all the work."""
+        if not can_fork():
+            return None
+        try:
+            return cls(n)
+        except OSError:  # no process-shared semaphore here
+            return None
+
     def take_front(self) -> int | None:
         """The lowest item nobody took yet (and it is now taken), or None when all are."""
         return self._take(True)

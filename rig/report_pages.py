@@ -124,7 +124,7 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
     PNG sharing evens it out), or first of all when there is no child; it must not change
     ``summary``'s content that the summary page shows. Returns {"png": [paths], "pdf": path or
     None}."""
-    from rig.forked import Claims, can_fork, in_two_processes
+    from rig.forked import Claims, in_two_processes
     from rig.mpl import pyplot
 
     pages = list(pages)
@@ -136,12 +136,7 @@ def write_pages(pages, folder: Path, summary: dict | None, title: str, png: bool
         if pdf is not None:
             write_pdf(pages, pdf, title, summary)
         return {"png": written, "pdf": str(pdf) if pdf is not None else None}
-    claims = None
-    if parallel and can_fork():
-        try:
-            claims = Claims(len(pages))
-        except OSError:  # no process-shared semaphore here (a locked-down /dev/shm): one process
-            claims = None
+    claims = Claims.if_possible(len(pages)) if parallel else None
     if claims is None:
         also_here()
         return {"png": write_pdf(pages, pdf, title, summary, with_png_in=folder), "pdf": str(pdf)}
