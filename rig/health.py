@@ -59,15 +59,21 @@ class HealthMonitor:
         r = self._ratios[i]
         return float(statistics.median(r)) if r else float("nan")  # np.median's value, without its overhead
 
-    def update(self, volts: np.ndarray, drive_volts: np.ndarray | None) -> list[tuple[str, str]]:
+    def update(self, volts: np.ndarray, drive_volts: np.ndarray | None, stats=None) -> list[tuple[str, str]]:
         """One input block ``volts`` (n, n_ch) and the drive commanded for the same samples
         ``drive_volts`` (n, n_out) or None (unknown); returns the newly dead channels as
-        ``[(name, detail)]`` (each channel is reported once)."""
+        ``[(name, detail)]`` (each channel is reported once). ``stats``: the block's
+        :class:`rig.block_checks.ColumnStats`, if the caller has them (the sums are not redone)."""
         v = np.asarray(volts, dtype=float)
-        if v.size == 0 or not np.all(np.isfinite(v)):
+        if v.size == 0 or not (np.all(np.isfinite(v)) if stats is None else stats.finite):
             return []
-        sq = np.sum((v - np.add.reduce(v, axis=0) / len(v)) ** 2, axis=0)  # v.mean(axis=0), bit for bit
-        dsq = np.sum(np.diff(v, axis=0) ** 2, axis=0) / 2.0  # white noise: the variance per sample
+        if stats is None:
+            sq = np.sum((v - np.add.reduce(v, axis=0) / len(v)) ** 2, axis=0)  # v.mean(axis=0), bit for bit
+            dsq = np.sum(np.diff(v, axis=0) ** 2, axis=0) / 2.0  # white noise: the variance per sample
+        else:  # the same sums from the block's: sum (v - mean)^2 = sum v^2 - (sum v)^2 / n, channel by channel
+            sq = np.maximum(stats.sum_sq - stats.total**2 / len(v), 0.0)
+            step = stats.columns[:, 1:] - stats.columns[:, :-1]
+            dsq = np.einsum("ij,ij->i", step, step) / 2.0
         if self._learn_floor and len(v) >= 2:
             self.floor = np.minimum(self.floor, np.sqrt(dsq / (len(v) - 1)))
         if drive_volts is None:
@@ -75,7 +81,8 @@ class HealthMonitor:
         self._sq += sq
         self._dsq += dsq
         self._dn += max(len(v) - 1, 0)
-        self._drive_sq += float(np.sum(np.asarray(drive_volts, dtype=float) ** 2)) / max(1, drive_volts.shape[1])
+        d = np.asarray(drive_volts, dtype=float).ravel()
+        self._drive_sq += float(d @ d) / max(1, drive_volts.shape[1])
         self._count += len(v)
         if self._count < self.window:
             return []

@@ -78,12 +78,19 @@ def prepare(cfg: Config, out: str | Path, realtime: bool = False) -> PreparedSes
     return PreparedSession(cfg, Path(out), bspec, excitation, attrs, model, LiveBus(), check)
 
 
+#: the fewest rows of a session file's chunk: the recorder flushes before a dataset holds more than
+#: a chunk beyond what is on disk, so on the virtual clock (50-100x real time) the chunk sets the
+#: flush rate; 1000 rows meant about 100 flushes a wall second at 2 kHz, 4096 rows about 25
+#: (a third less session machinery, issue 20)
+MIN_CHUNK_ROWS = 4096
+
+
 def chunk_samples(cfg: Config) -> int:
-    """Rows per HDF5 chunk of a session file: at least a block, 1000 samples and one flush interval
-    (rig.recorder.FLUSH_INTERVAL_S), so that the recorder flushes on time, not per chunk."""
+    """Rows per HDF5 chunk of a session file: at least a block, :data:`MIN_CHUNK_ROWS` and one flush
+    interval (rig.recorder.FLUSH_INTERVAL_S), so that the recorder flushes on time, not per chunk."""
     from rig.recorder import FLUSH_INTERVAL_S
 
-    return max(cfg.session.block_size, 1000, int(round(FLUSH_INTERVAL_S * cfg.session.sample_rate_hz)))
+    return max(cfg.session.block_size, MIN_CHUNK_ROWS, int(round(FLUSH_INTERVAL_S * cfg.session.sample_rate_hz)))
 
 
 def open_prepared_backend(prepared: PreparedSession):

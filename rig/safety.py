@@ -28,20 +28,30 @@ class ChannelLimit:
     unit: str = ""
 
 
-def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fraction: float = 0.995,
+#: a reading at this fraction of its converter's range or beyond is over-range (the rail)
+OVER_RANGE_FRACTION = 0.995
+
+
+def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fraction: float = OVER_RANGE_FRACTION,
                 rms_window: np.ndarray | None = None) -> list[tuple[str, str]]:
     """Violations in one block ``volts`` (n, n_channels); ``rms_window``: optional longer
     history (m, n_channels) for the rms limits (defaults to the block)."""
-    found: list[tuple[str, str]] = []
     if not np.all(np.isfinite(volts)):
         bad = [limits[i].name for i in range(volts.shape[1]) if not np.all(np.isfinite(volts[:, i]))]
-        found.append(("nan", f"non-finite samples on {', '.join(bad)}"))
-        return found
-    peak_v = np.abs(volts).max(axis=0)
+        return [("nan", f"non-finite samples on {', '.join(bad)}")]
     rms_v = None
     if any(lim.rms_units is not None for lim in limits):  # the session's peak checks have none: no rms
         hist = volts if rms_window is None else rms_window
         rms_v = np.sqrt(np.mean(hist**2, axis=0))
+    return limit_violations(limits, np.abs(volts).max(axis=0), over_range_fraction, rms_v=rms_v)
+
+
+def limit_violations(limits: list[ChannelLimit], peak_v: np.ndarray, over_range_fraction: float = OVER_RANGE_FRACTION,
+                     with_rms: bool = True, rms_v: np.ndarray | None = None) -> list[tuple[str, str]]:
+    """Over-range and abort-limit violations of channels with peaks ``peak_v`` (n_ch,) V and rms
+    ``rms_v`` (n_ch,) V (None or ``with_rms=False``: the rms limits are not judged); per channel in
+    order: over-range, peak, rms."""
+    found: list[tuple[str, str]] = []
     for i, lim in enumerate(limits):
         if peak_v[i] >= over_range_fraction * lim.range_v:
             found.append(("over-range", f"{lim.name}: {peak_v[i]:.4g} V reaches the +/-{lim.range_v:g} V range"))
@@ -49,7 +59,8 @@ def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fracti
         if lim.peak_units is not None and peak_units > lim.peak_units:
             found.append(("limit", f"{lim.name}: peak {peak_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.peak_units:g} {lim.unit}"))
-        if lim.rms_units is not None and rms_v[i] / lim.sensitivity_v_per_unit > lim.rms_units:
+        if with_rms and rms_v is not None and lim.rms_units is not None \
+                and rms_v[i] / lim.sensitivity_v_per_unit > lim.rms_units:
             rms_units = rms_v[i] / lim.sensitivity_v_per_unit
             found.append(("limit", f"{lim.name}: rms {rms_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.rms_units:g} {lim.unit}"))
@@ -78,9 +89,14 @@ class RmsWindow:
         self._sum: np.ndarray | None = None
 
     def update(self, volts: np.ndarray) -> np.ndarray:
-        sq = np.sum(np.asarray(volts, dtype=float) ** 2, axis=0)
-        self._blocks.append((len(volts), sq))
-        self._n += len(volts)
+        return self.add(np.sum(np.asarray(volts, dtype=float) ** 2, axis=0), len(volts))
+
+    def add(self, sum_sq: np.ndarray, n: int) -> np.ndarray:
+        """One block given by its per-channel sum of squares ``sum_sq`` (n_ch,) V^2 over ``n``
+        samples; returns the rms (n_ch,) V over the window including it."""
+        sq = np.array(sum_sq, dtype=float)
+        self._blocks.append((n, sq))
+        self._n += n
         self._sum = sq.copy() if self._sum is None else self._sum + sq
         while len(self._blocks) > 1 and self._n - self._blocks[0][0] >= self.window:
             n0, s0 = self._blocks.popleft()
@@ -109,13 +125,28 @@ class StuckDetector:
         volts = np.asarray(volts, dtype=float)
         if volts.shape[0] == 0:
             return []
-        first, last = volts[0], volts[-1]
-        const = np.all(volts == first, axis=0)  # the whole block at one value
+        return self.update_columns(np.ascontiguousarray(volts.T), armed)
+
+    def update_columns(self, columns: np.ndarray, armed: bool,
+                       constant: np.ndarray | None = None) -> list[tuple[str, str]]:
+        """:meth:`update` of a block given channel by channel, ``columns`` (n_ch, n), n >= 1;
+        ``constant`` (n_ch,) bool: which channels hold one value throughout, if the caller knows
+        (max == min of a finite block)."""
+        n = columns.shape[1]
+        first, last = columns[:, 0], columns[:, -1]
+        tail = np.argmax(columns[:, ::-1] != last[:, None], axis=1)  # the run of equal samples at the end
+        const = np.all(columns == first[:, None], axis=1) if constant is None else constant  # one value
+        if not const.any():  # every channel moved within the block (as a rule)
+            self._moved[:] = True
+            self._since, self._value = tail, last.copy()
+            if not armed or self.window >= n:  # the runs are shorter than the block
+                return []
+            return [("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for {self._since[i]} samples")
+                    for i in np.flatnonzero(self._since >= self.window)]
         same = const & (first == self._value)  # ... and the value it was stuck at before
         self._moved |= ~const | (~np.isnan(self._value) & (first != self._value))
         # unchanged since: the block and before / the block / the run of equal samples at its end
-        self._since = np.where(same, self._since + len(volts),
-                               np.where(const, len(volts), np.argmax(volts[::-1] != last, axis=0)))
+        self._since = np.where(same, self._since + n, np.where(const, n, tail))
         self._value = np.where(same, self._value, np.where(const, first, last))
         if not armed:
             return []

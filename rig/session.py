@@ -30,7 +30,6 @@ output device cannot be ramped: the amplifier is disabled at once (docs/safety.m
 """
 from __future__ import annotations
 
-import dataclasses
 import signal
 import threading
 import time
@@ -39,15 +38,16 @@ import numpy as np
 
 from drivers.interfaces import Backend, DaqError, DeviceLostError, InputOverrunError
 from rig.blas import one_blas_thread
+from rig.block_checks import BlockChecker
 from rig.endings import SESSION_SIGNALS, SIGNAL_KINDS, disable_confirmed
-from rig.health import HealthMonitor
 from rig.play_clock import PlayClock
 from drivers.registry import is_simulated
 from rig.recorder import SessionRecorder
 from rig.record_queue import RecordQueue
 from rig.recorder_thread import RecorderThread
 from rig.session_types import LiveBus, SessionResult, State  # noqa: F401 - re-exported
-from rig.safety import ChannelLimit, LevelRamp, RmsWindow, StuckDetector, check_block
+from rig.thread_affinity import one_core
+from rig.safety import ChannelLimit, LevelRamp
 
 IMMEDIATE_OFF_KINDS = ("device-lost",)  # faults after which the drive cannot be ramped
 ZERO_TAIL_SAMPLES = 50
@@ -84,7 +84,6 @@ class SessionRunner(RecorderThread):
         self.ramp_down_samples = max(1, int(round(ramp_down_max_s * self.fs)))
         self.lead_samples = max(1, int(lead_blocks)) * self.block
         self.limits = limits
-        self._peak_limits = [dataclasses.replace(lim, rms_units=None) for lim in limits]  # rms: running window
         self.live_bus = live_bus
         if realtime is None:
             realtime = bool(backend.extras.get("realtime", not is_simulated(backend.name)))
@@ -123,9 +122,7 @@ class SessionRunner(RecorderThread):
         self._amp_off = False
         self._ramp_end: int | None = None
         self._abort_logged = False
-        self.rms = RmsWindow(int(round(rms_window_s * self.fs)))
-        self.stuck = StuckDetector([lim.name for lim in limits], int(round(stuck_window_s * self.fs)))
-        self.health_monitor = HealthMonitor([lim.name for lim in limits], self.fs)
+        self.checks = BlockChecker(limits, self.fs, rms_window_s, stuck_window_s)  # every input block's checks
         # a dead abort channel aborts (its limits are blind); a closed-loop control channel is judged
         # by the controller itself (it aborts with "no response to the drive"): a warning here
         self._control_channels = set(getattr(getattr(excitation, "plan", None), "channel_names", ()) or ())
@@ -148,7 +145,7 @@ class SessionRunner(RecorderThread):
     @property
     def health(self) -> dict[str, str]:
         """Per input channel: "ok", "learning", "dead" or "stuck" (for the live view)."""
-        return dict(self.health_monitor.status)
+        return dict(self.checks.health.status)
 
     # -- control ------------------------------------------------------------------------
     def request_abort(self, reason: str, kind: str = "abort") -> None:
@@ -387,30 +384,17 @@ class SessionRunner(RecorderThread):
                 self._progress.notify_all()
 
     def _check(self, pos: int, n: int, volts: np.ndarray) -> None:
-        rms_v = self.rms.update(volts) if np.all(np.isfinite(volts)) else None
-        found = check_block(self._peak_limits, volts)
-        if rms_v is not None:
-            for i, lim in enumerate(self.limits):
-                rms_units = rms_v[i] / lim.sensitivity_v_per_unit
-                if lim.rms_units is not None and rms_units > lim.rms_units:
-                    found.append(("limit", f"{lim.name}: rms {rms_units:.4g} {lim.unit} over the last "
-                                           f"{self.rms.window / self.fs:g} s exceeds the abort limit "
-                                           f"{lim.rms_units:g} {lim.unit}"))
         with self._progress:
             drive = self._drive_blocks.pop(pos, None)
             for old in [k for k in self._drive_blocks if k < pos]:
                 del self._drive_blocks[old]
-        if rms_v is not None:  # stuck and dead channels are watched in every state, the fades included
-            stuck = self.stuck.update(volts, True)
-            for detail in stuck:
-                self.health_monitor.mark(detail[1].split(":", 1)[0], "stuck")
-            found += stuck
-            for name, detail in self.health_monitor.update(volts, drive if drive is not None and len(drive) == n
-                                                           else None):
-                if name in self._abort_channels:
-                    found.append(("dead", f"{detail} (an abort channel: its limits are blind)"))
-                else:
-                    self._event(pos + n, "health", f"warning: {detail}")
+        # stuck and dead channels are watched in every state, the fades included
+        found, dead = self.checks.check(volts, drive if drive is not None and len(drive) == n else None)
+        for name, detail in dead:
+            if name in self._abort_channels:
+                found.append(("dead", f"{detail} (an abort channel: its limits are blind)"))
+            else:
+                self._event(pos + n, "health", f"warning: {detail}")
         if found and not self.aborting:
             kind, detail = found[0]
             self._event(pos + n, kind, detail)
@@ -419,8 +403,10 @@ class SessionRunner(RecorderThread):
     # -- main ----------------------------------------------------------------------------------
     def run(self, install_signal_handlers: bool = True) -> SessionResult:
         """Run the session to its end (see the module docstring); BLAS on one thread meanwhile
-        (:mod:`rig.blas`: small blocks, several threads)."""
-        with one_blas_thread():
+        (:mod:`rig.blas`: small blocks, several threads), and on the virtual clock the session's
+        threads on one core (:mod:`rig.thread_affinity`: they hand the interpreter lock to each
+        other every block)."""
+        with one_blas_thread(), one_core(enabled=not self.realtime):
             return self._run(install_signal_handlers)
 
     def _run(self, install_signal_handlers: bool) -> SessionResult:
