@@ -3,18 +3,15 @@
 Every table of the TOML files maps onto a frozen dataclass below; keys state their
 units. Validation is strict: an unknown key, a wrong type, a missing file, a TOML
 syntax error or a value out of range raises :class:`ConfigError` with one line
-naming the file, the key and the problem (the CLI turns it into exit status 2).
+naming the file, the key and the problem (the CLI turns it into exit status 2); reading a file
+and a table is :mod:`rig.config_tables`.
 The defaults ship inside the package (``rig/defaults/``), so ``rig run`` works from
 any directory.
 """
 from __future__ import annotations
 
-import re
-
 import dataclasses
-import tomllib
-import types
-import typing
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,10 +20,7 @@ from typing import Any
 from drivers import units
 from drivers.interfaces import is_loopback, loopback_output
 from drivers.registry import DEFAULT_BACKEND
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message is the one line shown to the user."""
+from rig.config_tables import ConfigError, build_section, read_toml  # noqa: F401 - ConfigError, read_toml re-exported
 
 
 @dataclass(frozen=True)
@@ -160,102 +154,6 @@ class Config:
 RIG_TABLES = {"rig": RigSection, "model": ModelSection, "shakers": ShakerSection,
               "amplifier": AmplifierSection, "daq": DaqSection, "control": ControlSection}
 SESSION_TABLES = {"session": SessionSection, "excitation": ExcitationSection, "controller": ControllerSection}
-
-
-def _type_ok(value: Any, annotation: Any) -> tuple[bool, Any]:
-    """Check ``value`` against a field annotation; returns (ok, converted value)."""
-    origin = typing.get_origin(annotation)
-    if origin in (typing.Union, types.UnionType):
-        for arg in typing.get_args(annotation):
-            if arg is type(None):
-                continue
-            ok, conv = _type_ok(value, arg)
-            if ok:
-                return True, conv
-        return False, value
-    if origin is tuple:
-        (item_type, *_rest) = typing.get_args(annotation)
-        if not isinstance(value, list):
-            return False, value
-        out = []
-        for item in value:
-            ok, conv = _type_ok(item, item_type)
-            if not ok:
-                return False, value
-            out.append(conv)
-        return True, tuple(out)
-    if annotation is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return False, value
-        return True, float(value)
-    if annotation is int:
-        return (isinstance(value, int) and not isinstance(value, bool)), value
-    if annotation is bool:
-        return isinstance(value, bool), value
-    if annotation is str:
-        return isinstance(value, str), value
-    if annotation is dict:
-        return isinstance(value, dict), value
-    return True, value
-
-
-def _type_name(annotation: Any) -> str:
-    origin = typing.get_origin(annotation)
-    if origin in (typing.Union, types.UnionType):
-        return " or ".join(_type_name(a) for a in typing.get_args(annotation) if a is not type(None))
-    if origin is tuple:
-        return f"array of {_type_name(typing.get_args(annotation)[0])}"
-    return getattr(annotation, "__name__", str(annotation))
-
-
-def build_section(cls, data: Any, file: str, where: str):
-    """Validate a TOML table into dataclass ``cls``; ``where`` names it in messages."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{file}: [{where}] must be a table, not {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in known:
-            raise ConfigError(f"{file}: [{where}] unknown key {key!r} (known: {', '.join(known)})")
-    values = {}
-    for name, f in known.items():
-        if name not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ConfigError(f"{file}: [{where}] missing required key {name!r}")
-            continue
-        ok, conv = _type_ok(data[name], hints[name])
-        if not ok:
-            raise ConfigError(f"{file}: [{where}] {name} = {data[name]!r}: expected {_type_name(hints[name])}")
-        values[name] = conv
-    return cls(**values)
-
-
-def read_toml(path: str | Path) -> dict:
-    from rig.config_limits import LimitError, check_tree
-
-    p = Path(path)
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-        check_tree(data)
-        return data
-    except LimitError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{p}: TOML nested too deeply to read") from None
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a directory, not a TOML file") from None
-    except PermissionError:
-        raise ConfigError(f"{p}: permission denied") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: not UTF-8 text ({exc.reason})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: TOML syntax error: {exc}") from None
-    except ValueError as exc:  # an integer of more than 4,300 digits cannot even be converted
-        why = "an integer with more than 4300 digits" if "digits" in str(exc) else str(exc).splitlines()[0][:120]
-        raise ConfigError(f"{p}: TOML value cannot be read: {why}") from None
 
 
 def default_path(name: str) -> Path:
