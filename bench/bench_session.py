@@ -5,7 +5,9 @@ duration overridden), :func:`rig.runner.prepare` and :func:`rig.runner.run_prepa
 temporary file — excitation synthesis, the twin (virtual clock), safety checks, the HDF5
 recorder (SWMR, its queued rows flushed every 0.5 s of wall time) and the live bus, drained at 30 Hz by a consumer
 thread as a viewer would. Value: recorded rig seconds per wall second of the whole thing
-(config, ``prepare`` with its drive-limit pass over the excitation, ``run_prepared``).
+(config, ``prepare`` with its drive-limit pass over the excitation, ``run_prepared``). On the
+virtual clock the session moves the process's threads, the viewer's included, to one core while
+it runs (:mod:`rig.thread_affinity`); the bare simulation below runs on one thread, on any core.
 
 Baseline, same run: the excitation and the twin alone (``Excitation.block`` + the simulated
 backend's own plant, ``SimRig.plant.step_block``: for the default rig the independent twin with
