@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from pyqtgraph.Qt import QtCore, QtWidgets
+from rig.gui.pens import line_pen
 
 COLOURS = ((31, 119, 180), (214, 39, 40))
 
@@ -35,12 +36,12 @@ class ControlPanel(QtWidgets.QWidget):
             plot.setLogMode(True, True)
             plot.setLabel("bottom", "frequency", "Hz")
             plot.showGrid(True, True, 0.3)
-            for key, pen in (("reference", pg.mkPen("k", width=2)),
+            for key, pen in (("reference", line_pen("k")),
                              ("alarm_hi", pg.mkPen((230, 140, 0), style=QtCore.Qt.DashLine)),
                              ("alarm_lo", pg.mkPen((230, 140, 0), style=QtCore.Qt.DashLine)),
                              ("abort_hi", pg.mkPen("r", style=QtCore.Qt.DashLine)),
                              ("abort_lo", pg.mkPen("r", style=QtCore.Qt.DashLine)),
-                             ("expected", pg.mkPen(COLOURS[i], width=1.5))):
+                             ("expected", line_pen(COLOURS[i]))):
                 self.curves[(i, key)] = plot.plot([], [], pen=pen)
             self.spec_plots.append(plot)
         self.drive_plot = self.graphics.addPlot(row=1, col=0, title="drive PSD (V²/Hz)")
@@ -50,8 +51,8 @@ class ControlPanel(QtWidgets.QWidget):
             "TWR rms error / reference rms per iteration" if drive.plan.mode == "twr"
             else "worst one-third-octave error per update (dB)"))
         for i in range(2):
-            self.curves[(i, "drive")] = self.drive_plot.plot([], [], pen=pg.mkPen(COLOURS[i], width=1.5))
-            self.curves[(i, "error")] = self.error_plot.plot([], [], pen=pg.mkPen(COLOURS[i], width=1.5),
+            self.curves[(i, "drive")] = self.drive_plot.plot([], [], pen=line_pen(COLOURS[i]))
+            self.curves[(i, "error")] = self.error_plot.plot([], [], pen=line_pen(COLOURS[i]),
                                                              symbol="o", symbolSize=5, symbolBrush=COLOURS[i])
         for plot in (*self.spec_plots, self.drive_plot, self.error_plot):
             for side in ("left", "bottom"):

@@ -29,6 +29,7 @@ from PySide6 import QtCore, QtWidgets
 
 from rig.gui.axes import LogAxis
 from rig.gui.live_spectra import AVERAGING_MODES, LiveSpectraOptions, decimate_minmax
+from rig.gui.pens import line_pen
 from rig.gui.view_state import PREDICTIONS, ViewState
 from rig.labels import psd_label
 
@@ -184,12 +185,12 @@ class LiveWindow(QtWidgets.QMainWindow):
         g.ci.layout.setColumnStretchFactor(1, 2)
         self.trace_curves, self.psd_curves, self.pred_curves, self.coh_curves = {}, {}, {}, {}
         for i, name in enumerate(meta.names):
-            pen = pg.mkPen(self._color(i), width=1)
+            pen = line_pen(self._color(i))
             self.trace_curves[name] = self.trace_plot.plot([], [], pen=pen)
             if i in meta.response:
-                self.psd_curves[name] = self.psd_plot.plot([], [], pen=pg.mkPen(self._color(i), width=1.5))
+                self.psd_curves[name] = self.psd_plot.plot([], [], pen=line_pen(self._color(i)))
                 self.pred_curves[name] = self.psd_plot.plot(
-                    [], [], pen=pg.mkPen(self._color(i), width=2, style=QtCore.Qt.DashLine))
+                    [], [], pen=line_pen(self._color(i), QtCore.Qt.DashLine))
                 self.coh_curves[name] = self.coh_plot.plot([], [], pen=pen)
         self.anti_peak_lines = []
         for fa in self.state.anti_peaks_hz(F_MAX_HZ):

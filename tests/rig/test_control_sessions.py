@@ -420,6 +420,8 @@ def test_control_panel_shows_reference_lines_control_and_drive_spectra(sessions,
     assert len(panel.curves[(0, "expected")].getData()[1]) == len(f)
     assert np.all(np.isfinite(panel.curves[(0, "drive")].getData()[1]))
     assert len(snap["history"]) >= 5 and "level" in panel.status.text()
+    from tests.rig.test_gui_pens import wide_pens
+    assert wide_pens(panel) == []  # one-pixel curves: a wide pen holds the interpreter lock while Qt strokes it
     panel.grab().save(str(tmp_path / "panel.png"))
     assert (tmp_path / "panel.png").stat().st_size > 10_000
     assert dataclasses.is_dataclass(plan)
