@@ -113,13 +113,26 @@ def peak_frequencies(f: np.ndarray, p: np.ndarray, band_hz: tuple[float, float] 
     return [float(fs[i]) for i in idx[order]]
 
 
+MAX_ANTI_PEAKS = 100_000  # a 100 s delay (the longest a session file may record) gives 40 000 below 200 Hz
+
+
 def bogie_base_anti_peaks_hz(delay_s: float, f_max_hz: float, symmetric: bool = True) -> list[float]:
-    """Zeros of the bogie-base filter: ``(2k+1)/(2 tau)`` (symmetric modes) or ``k/tau`` (antisymmetric)."""
-    out = []
-    k = 0 if symmetric else 1
-    while True:
-        f0 = (2 * k + 1) / (2 * delay_s) if symmetric else k / delay_s
-        if f0 > f_max_hz:
-            return out
-        out.append(float(f0))
-        k += 1
+    """Zeros of the bogie-base filter up to ``f_max_hz``: ``(2k+1)/(2 tau)`` (symmetric modes) or
+    ``k/tau``, k >= 1 (antisymmetric); ``tau = delay_s``. Counted in closed form, so a bad delay
+    cannot loop: ``delay_s`` must be finite and > 0 and the list at most :data:`MAX_ANTI_PEAKS`
+    long, else ValueError. (A while loop here once ran until the address space was full for a
+    negative delay, from a session file's ``speed_kmh = -300``.)"""
+    delay_s, f_max_hz = float(delay_s), float(f_max_hz)
+    if not (np.isfinite(delay_s) and delay_s > 0):
+        raise ValueError(f"bogie delay {delay_s:g} s: must be finite and > 0")
+    if not np.isfinite(f_max_hz):
+        raise ValueError(f"f_max {f_max_hz:g} Hz: must be finite")
+    # symmetric: (2k+1)/(2 tau) <= f_max <=> k <= f_max tau - 1/2; antisymmetric: k <= f_max tau
+    cycles = f_max_hz * delay_s  # about the number of anti-peaks (inf for an absurd delay)
+    if not cycles <= MAX_ANTI_PEAKS:
+        raise ValueError(f"bogie delay {delay_s:g} s: {cycles:.3g} anti-peaks below {f_max_hz:g} Hz "
+                         f"(at most {MAX_ANTI_PEAKS})")
+    n = int(np.floor(cycles - 0.5)) + 1 if symmetric else int(np.floor(cycles))
+    k = np.arange(max(n, 0), dtype=float)
+    f0 = (2 * k + 1) / (2 * delay_s) if symmetric else (k + 1) / delay_s
+    return [float(x) for x in f0 if x <= f_max_hz]

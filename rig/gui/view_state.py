@@ -157,11 +157,17 @@ class SessionMeta:
                 label = f"FRA class {spec.track_class}, {spec.speed_kmh:g} km/h full scale, seed {spec.seed}"
             except (TypeError, ValueError):
                 spec = None
+            unusable = _unphysical_delay(spec) if spec is not None else None
+            if unusable:  # e.g. speed_kmh = -300: no prediction, no anti-peaks (their list never ended)
+                spec, label = None, f"excitation record not used: {unusable}"
         elif exc:
             source = _source_from_record(exc)
             if source is not None:
                 force_csd, exc_delay, label = (source.predicted_force_csd, _delay_of(source.excitation),
                                                source.excitation.label())
+                unusable = _unphysical_delay(source.excitation)
+                if unusable:
+                    force_csd, exc_delay, label = None, None, f"excitation record not used: {unusable}"
             label = label or str(exc.get("kind"))
         ao_names = [_text(x) for x in sf.h5["ao"].attrs.get("names", [])]
         session = cfg.get("session", {})
@@ -195,6 +201,27 @@ def _delay_of(excitation) -> float | None:
     """The rear-input delay of a kind that has one (fra, track_file), else None."""
     spec = getattr(excitation, "spec", None)
     return spec.delay_s if spec is not None else getattr(excitation, "delay_s", None)
+
+
+def _unphysical_delay(excitation) -> str | None:
+    """Why the rear-input delay of an excitation (an ExcitationSpec, or a kind with ``delay_s``)
+    read from a file is unusable, or None: it must lie in the range a session file may record
+    for ``bogie_delay_s`` (:data:`rig.session_checks.ROOT_RANGES`). A kind without a delay: None."""
+    from rig.session_checks import ROOT_RANGES
+
+    lo, hi = ROOT_RANGES["bogie_delay_s"][:2]
+    speed = getattr(excitation, "speed_kmh", None)
+    at = f"speed_kmh = {speed:g}" if isinstance(speed, (int, float)) else "the recorded speed"
+    try:
+        delay_s = _delay_of(excitation)
+        if delay_s is None:
+            return None
+        delay_s = float(delay_s)
+    except (ArithmeticError, TypeError, ValueError):
+        return f"{at} gives no bogie delay"
+    if not lo <= delay_s <= hi:  # NaN fails too
+        return f"{at} gives a bogie delay of {delay_s:g} s (not in [{lo:g}, {hi:g}] s)"
+    return None
 
 
 def _source_from_record(exc: dict):
