@@ -101,9 +101,12 @@ def view_file(source, meta, screenshot=None, after_s=None, on_window=None) -> in
     failure: list[str] = []
     path = getattr(source, "path", "the session file")
 
-    def on_exception(kind, exc, tb):  # Qt calls slots without a Python caller: catch what they raise
+    def failure_line(kind, exc) -> str:
         first = (str(exc).splitlines() or [""])[0][:100]
-        failure.append(f"{path}: cannot display it ({kind.__name__}: {first})")
+        return f"{path}: cannot display it ({kind.__name__}: {first})"
+
+    def on_exception(kind, exc, tb):  # Qt calls slots without a Python caller: catch what they raise
+        failure.append(failure_line(kind, exc))
         QtCore.QTimer.singleShot(0, app.closeAllWindows)
 
     def on_qt_message(kind, context, message):  # the headless platform's notice is not the user's business
@@ -117,7 +120,8 @@ def view_file(source, meta, screenshot=None, after_s=None, on_window=None) -> in
         try:
             window = LiveWindow(meta, source, controller=None)
         except Exception as exc:  # noqa: BLE001 - what the file holds cannot be shown
-            on_exception(type(exc), exc, None)
+            failure.append(failure_line(type(exc), exc))
+        if window is None:  # outside the handler: what a failed allocation held is freed before more is asked
             source.close()
             return _view_failed(failure[0], None)
         previous = signal.signal(signal.SIGINT, lambda *_: window.close())
