@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.health import HealthMonitor
-from rig.safety import OVER_RANGE_FRACTION, ChannelLimit, RmsWindow, StuckDetector, limit_violations
+from rig.safety import (OVER_RANGE_FRACTION, ChannelLimit, RmsWindow, StuckDetector, limit_violations,
+                         non_finite_violation)
 
 
 @dataclass(frozen=True)
@@ -77,9 +78,8 @@ class BlockChecker:
             return [], []
         stats = column_stats(volts)
         if not stats.finite:  # the exact per-channel report; nothing else can be judged
-            bad = [lim.name for i, lim in enumerate(self.limits) if not np.all(np.isfinite(volts[:, i]))]
-            return [("nan", f"non-finite samples on {', '.join(bad)}")], []
-        found = limit_violations(self.limits, stats.peak, OVER_RANGE_FRACTION, with_rms=False)
+            return [non_finite_violation(self.limits, volts)], []
+        found = limit_violations(self.limits, stats.peak, OVER_RANGE_FRACTION)  # rms: over the window, below
         rms_v = self.rms.add(stats.sum_sq, stats.n)
         rms_units = rms_v / self._sensitivity
         over = rms_units > self._rms_limit

@@ -37,8 +37,7 @@ def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fracti
     """Violations in one block ``volts`` (n, n_channels); ``rms_window``: optional longer
     history (m, n_channels) for the rms limits (defaults to the block)."""
     if not np.all(np.isfinite(volts)):
-        bad = [limits[i].name for i in range(volts.shape[1]) if not np.all(np.isfinite(volts[:, i]))]
-        return [("nan", f"non-finite samples on {', '.join(bad)}")]
+        return [non_finite_violation(limits, volts)]
     rms_v = None
     if any(lim.rms_units is not None for lim in limits):  # the session's peak checks have none: no rms
         hist = volts if rms_window is None else rms_window
@@ -46,11 +45,18 @@ def check_block(limits: list[ChannelLimit], volts: np.ndarray, over_range_fracti
     return limit_violations(limits, np.abs(volts).max(axis=0), over_range_fraction, rms_v=rms_v)
 
 
+def non_finite_violation(limits: list[ChannelLimit], volts: np.ndarray) -> tuple[str, str]:
+    """The ``("nan", detail)`` violation of a block ``volts`` (n, n_ch) holding a NaN or an
+    infinity, naming every channel that does."""
+    bad = [limits[i].name for i in range(volts.shape[1]) if not np.all(np.isfinite(volts[:, i]))]
+    return ("nan", f"non-finite samples on {', '.join(bad)}")
+
+
 def limit_violations(limits: list[ChannelLimit], peak_v: np.ndarray, over_range_fraction: float = OVER_RANGE_FRACTION,
-                     with_rms: bool = True, rms_v: np.ndarray | None = None) -> list[tuple[str, str]]:
+                     rms_v: np.ndarray | None = None) -> list[tuple[str, str]]:
     """Over-range and abort-limit violations of channels with peaks ``peak_v`` (n_ch,) V and rms
-    ``rms_v`` (n_ch,) V (None or ``with_rms=False``: the rms limits are not judged); per channel in
-    order: over-range, peak, rms."""
+    ``rms_v`` (n_ch,) V (None: the rms limits are not judged); per channel in order: over-range,
+    peak, rms."""
     found: list[tuple[str, str]] = []
     for i, lim in enumerate(limits):
         if peak_v[i] >= over_range_fraction * lim.range_v:
@@ -59,8 +65,7 @@ def limit_violations(limits: list[ChannelLimit], peak_v: np.ndarray, over_range_
         if lim.peak_units is not None and peak_units > lim.peak_units:
             found.append(("limit", f"{lim.name}: peak {peak_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.peak_units:g} {lim.unit}"))
-        if with_rms and rms_v is not None and lim.rms_units is not None \
-                and rms_v[i] / lim.sensitivity_v_per_unit > lim.rms_units:
+        if rms_v is not None and lim.rms_units is not None and rms_v[i] / lim.sensitivity_v_per_unit > lim.rms_units:
             rms_units = rms_v[i] / lim.sensitivity_v_per_unit
             found.append(("limit", f"{lim.name}: rms {rms_units:.4g} {lim.unit} exceeds the abort limit "
                                    f"{lim.rms_units:g} {lim.unit}"))
@@ -139,15 +144,14 @@ class StuckDetector:
         if not const.any():  # every channel moved within the block (as a rule)
             self._moved[:] = True
             self._since, self._value = tail, last.copy()
-            if not armed or self.window >= n:  # the runs are shorter than the block
+            if self.window >= n:  # so every run is shorter than the block, and than the window
                 return []
-            return [("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for {self._since[i]} samples")
-                    for i in np.flatnonzero(self._since >= self.window)]
-        same = const & (first == self._value)  # ... and the value it was stuck at before
-        self._moved |= ~const | (~np.isnan(self._value) & (first != self._value))
-        # unchanged since: the block and before / the block / the run of equal samples at its end
-        self._since = np.where(same, self._since + n, np.where(const, n, tail))
-        self._value = np.where(same, self._value, np.where(const, first, last))
+        else:
+            same = const & (first == self._value)  # ... and the value it was stuck at before
+            self._moved |= ~const | (~np.isnan(self._value) & (first != self._value))
+            # unchanged since: the block and before / the block / the run of equal samples at its end
+            self._since = np.where(same, self._since + n, np.where(const, n, tail))
+            self._value = np.where(same, self._value, np.where(const, first, last))
         if not armed:
             return []
         return [("stuck", f"{self.names[i]}: reading stuck at {self._value[i]:.6g} V for {self._since[i]} samples")

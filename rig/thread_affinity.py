@@ -80,6 +80,5 @@ def one_core(enabled: bool = True):
     try:
         yield core
     finally:
-        for tid in thread_ids():
+        for tid in thread_ids():  # the caller among them
             _set(tid, saved.get(tid, mine))
-        _set(0, mine)
