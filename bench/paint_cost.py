@@ -25,15 +25,35 @@ import os
 import time
 
 
-def _repaint_ms(app, win, n: int) -> float:
+def _repaint_ms(app, view, n: int) -> float:
+    """Best of ``n`` synchronous repaints of the widget ``view`` (ms)."""
     best = float("inf")
-    view = win.graphics.viewport()
     for _ in range(n):
         app.processEvents()
         t0 = time.perf_counter()
         view.repaint()
         best = min(best, time.perf_counter() - t0)
     return 1000.0 * best
+
+
+def _alternate(app, view, pen_sets: dict, curves: list, rounds: int, repaints: int) -> dict:
+    """Repaint ``view`` with each pen set (``{name: function that puts it on}``) in turn, round
+    by round, with ``curves`` shown and hidden; returns the best repaint times
+    ``repaint_<name>_all_ms`` / ``repaint_<name>_without_ms`` and the cost of one curve
+    ``per_curve_<name>_ms`` (the difference over their count)."""
+    best = {f"{name}_{shown}": float("inf") for name in pen_sets for shown in ("all", "without")}
+    for _ in range(rounds):
+        for name, put_on in pen_sets.items():
+            put_on()
+            best[f"{name}_all"] = min(best[f"{name}_all"], _repaint_ms(app, view, repaints))
+            for c in curves:
+                c.setVisible(False)
+            best[f"{name}_without"] = min(best[f"{name}_without"], _repaint_ms(app, view, repaints))
+            for c in curves:
+                c.setVisible(True)
+    return {**{f"repaint_{k}_ms": round(v, 2) for k, v in best.items()},
+            **{f"per_curve_{name}_ms": round((best[f"{name}_all"] - best[f"{name}_without"]) / len(curves), 3)
+               for name in pen_sets}}
 
 
 def _set_pens(win, wide: bool) -> None:
@@ -70,27 +90,14 @@ def paint_cost(path: str, rounds: int = 5, repaints: int = 3) -> dict:
     win.refresh()
     spectra = [*win.psd_curves.values(), *win.pred_curves.values()]
     points = [len(c.getData()[1]) for c in spectra if c.getData()[1] is not None]
-    best = {k: float("inf") for k in ("wide_all", "wide_without", "thin_all", "thin_without")}
-    for _ in range(rounds):
-        for wide in (True, False):
-            _set_pens(win, wide)
-            key = "wide" if wide else "thin"
-            best[f"{key}_all"] = min(best[f"{key}_all"], _repaint_ms(app, win, repaints))
-            for c in spectra:
-                c.setVisible(False)
-            best[f"{key}_without"] = min(best[f"{key}_without"], _repaint_ms(app, win, repaints))
-            for c in spectra:
-                c.setVisible(True)
+    timed = _alternate(app, win.graphics.viewport(), {"wide": lambda: _set_pens(win, True),
+                                                      "thin": lambda: _set_pens(win, False)},
+                       spectra, rounds, repaints)
     win.close()
     source.close()
-    n = len(spectra)
-    out = {"file": str(path), "channels": len(win.meta.names), "spectrum_and_prediction_curves": n,
-           "points_per_curve": max(points) if points else 0, "rounds": rounds,
-           **{f"repaint_{k}_ms": round(v, 2) for k, v in best.items()},
-           "per_curve_wide_ms": round((best["wide_all"] - best["wide_without"]) / n, 3),
-           "per_curve_thin_ms": round((best["thin_all"] - best["thin_without"]) / n, 3),
-           "load_average": os.getloadavg()[0]}
-    return out
+    return {"file": str(path), "channels": len(win.meta.names), "spectrum_and_prediction_curves": len(spectra),
+            "points_per_curve": max(points) if points else 0, "rounds": rounds, **timed,
+            "load_average": os.getloadavg()[0]}
 
 
 class _SnapshotDrive:
@@ -134,27 +141,14 @@ def panel_paint_cost(frame_samples: int = 32768, rounds: int = 5, repaints: int 
     thin = {k: line_pen("k" if k[1] == "reference" else COLOURS[k[0]]) for k in wide}
     curves = [panel.curves[k] for k in wide]
 
-    class _View:  # _repaint_ms reads win.graphics.viewport()
-        graphics = panel.graphics
+    def put_on(pens: dict):
+        return lambda: [panel.curves[k].setPen(pen) for k, pen in pens.items()]
 
-    best = {k: float("inf") for k in ("wide_all", "wide_without", "thin_all", "thin_without")}
-    for _ in range(rounds):
-        for name, pens in (("wide", wide), ("thin", thin)):
-            for k, pen in pens.items():
-                panel.curves[k].setPen(pen)
-            best[f"{name}_all"] = min(best[f"{name}_all"], _repaint_ms(app, _View, repaints))
-            for c in curves:
-                c.setVisible(False)
-            best[f"{name}_without"] = min(best[f"{name}_without"], _repaint_ms(app, _View, repaints))
-            for c in curves:
-                c.setVisible(True)
+    timed = _alternate(app, panel.graphics.viewport(), {"wide": put_on(wide), "thin": put_on(thin)},
+                       curves, rounds, repaints)
     panel.close()
-    n = len(curves)
-    return {"panel_frame_samples": frame_samples, "curves": n, "points_per_curve": frame_samples // 2,
-            "rounds": rounds, **{f"repaint_{k}_ms": round(v, 2) for k, v in best.items()},
-            "per_curve_wide_ms": round((best["wide_all"] - best["wide_without"]) / n, 3),
-            "per_curve_thin_ms": round((best["thin_all"] - best["thin_without"]) / n, 3),
-            "load_average": os.getloadavg()[0]}
+    return {"panel_frame_samples": frame_samples, "curves": len(curves), "points_per_curve": frame_samples // 2,
+            "rounds": rounds, **timed, "load_average": os.getloadavg()[0]}
 
 
 def main(argv=None) -> int:
