@@ -13,8 +13,7 @@ pytest.importorskip("pytestqt")
 import pyqtgraph as pg  # noqa: E402
 from PySide6 import QtCore  # noqa: E402
 
-from rig.gui.view_state import SessionMeta  # noqa: E402
-from rig.gui.window import LiveWindow  # noqa: E402
+from replay_window import replay_window  # noqa: E402
 
 
 def curve_pens(widget) -> list:
@@ -33,12 +32,7 @@ def wide_pens(widget) -> list[str]:
 
 
 def test_the_live_window_draws_every_curve_one_pixel_wide(qtbot, default_session_file):
-    from rig.gui.sources import FileSource
-
-    source = FileSource(default_session_file, speed=0)
-    try:
-        win = LiveWindow(SessionMeta.from_file(source.sf), source)
-        qtbot.addWidget(win)
+    with replay_window(qtbot, default_session_file) as win:
         win.refresh()
         pens = curve_pens(win)
         drawn = [item for item, _ in pens if item.xData is not None and len(item.xData) > 100]
@@ -46,6 +40,3 @@ def test_the_live_window_draws_every_curve_one_pixel_wide(qtbot, default_session
         assert wide_pens(win) == []
         dashed = [pen for item, pen in pens if pen.style() == QtCore.Qt.DashLine]
         assert dashed  # the predictions stay told apart by their dash
-    finally:
-        win.close()
-        source.close()

@@ -18,6 +18,7 @@ from rig.gui.axes import log_tick_label  # noqa: E402
 from rig.gui.sources import FileSource  # noqa: E402
 from rig.gui.view_state import SessionMeta  # noqa: E402
 from rig.gui.window import LiveWindow  # noqa: E402
+from replay_window import replay_window  # noqa: E402
 from tests.conftest import rig_env  # noqa: E402
 
 
@@ -64,10 +65,7 @@ def test_log_axis_labels_only_1_2_5_and_they_do_not_overlap(qtbot, default_sessi
     assert [log_tick_label(np.log10(v), (1, 2, 5), False) for v in (1, 2, 3, 5, 7, 10, 20, 50)] == \
         ["1", "2", "", "5", "", "10", "20", "50"]
     assert log_tick_label(-6.0, (1,), True) == "1e-6" and log_tick_label(np.log10(3e-6), (1,), True) == ""
-    source = FileSource(default_session_file, speed=0)
-    try:
-        win = LiveWindow(SessionMeta.from_file(source.sf), source)
-        qtbot.addWidget(win)
+    with replay_window(qtbot, default_session_file) as win:
         win.resize(900, 600)  # a small window: where pyqtgraph's own labels collide
         win.show()
         win.refresh()
@@ -90,9 +88,6 @@ def test_log_axis_labels_only_1_2_5_and_they_do_not_overlap(qtbot, default_sessi
             for (a0, a1, ta), (b0, b1, tb) in zip(spans, spans[1:]):
                 assert a1 + 2 <= b0, f"labels {ta!r} and {tb!r} overlap"
         assert win.trace_plot.legend is None and win.psd_plot.legend is None  # the channel list is the legend
-    finally:
-        win.close()
-        source.close()
 
 
 def test_no_display_is_one_line_naming_the_offscreen_platform(default_session_file, tmp_path):

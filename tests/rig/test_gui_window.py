@@ -22,6 +22,7 @@ from rig.gui.view_state import SessionMeta  # noqa: E402
 from rig.gui.window import LiveWindow  # noqa: E402
 from rig.gui_run import SessionController  # noqa: E402
 from rig.runner import prepare  # noqa: E402
+from replay_window import replay_window  # noqa: E402
 
 RESPONSE = "carbody_centre_z"
 
@@ -174,12 +175,7 @@ def test_stop_and_abort_ramp_down_and_end_the_session_early(qtbot, tmp_path, but
 
 
 def test_averaging_controls_and_channel_selection_on_a_replayed_file(qtbot, default_session_file):
-    from rig.gui.sources import FileSource
-
-    source = FileSource(default_session_file, speed=0)
-    try:
-        win = LiveWindow(SessionMeta.from_file(source.sf), source)
-        qtbot.addWidget(win)
+    with replay_window(qtbot, default_session_file) as win:
         win.refresh()
         assert not win.start_button.isEnabled() and not win.abort_button.isEnabled()  # a viewer does not control
         st = win.state
@@ -203,9 +199,6 @@ def test_averaging_controls_and_channel_selection_on_a_replayed_file(qtbot, defa
         win.refresh()
         assert len(_curve(win.trace_curves["drive_rear_loopback"])[0]) > 0
         assert len(_curve(win.trace_curves[RESPONSE])[0]) == 0 and len(_curve(win.coh_curves[RESPONSE])[0]) == 0
-    finally:
-        win.close()
-        source.close()  # HDF5 shares open files per process: leave no handle behind
 
 
 def test_refresh_interval_keeps_the_window_thread_within_its_share():
@@ -222,17 +215,12 @@ def test_a_busy_window_thread_stretches_the_refresh_and_recovers(qtbot, default_
     interval comes back to it."""
     import time
 
-    from rig.gui.sources import FileSource
-
     def burn(cpu_s):
         t0 = time.thread_time()
         while time.thread_time() - t0 < cpu_s:
             sum(range(1000))
 
-    source = FileSource(default_session_file, speed=0)
-    try:
-        win = LiveWindow(SessionMeta.from_file(source.sf), source, refresh_hz=12.0)
-        qtbot.addWidget(win)
+    with replay_window(qtbot, default_session_file, refresh_hz=12.0) as win:
         win.timer.stop()  # ticks driven by hand, so that only the burnt CPU differs
         base = win.base_interval_ms
         assert win.timer.interval() == base
@@ -247,5 +235,3 @@ def test_a_busy_window_thread_stretches_the_refresh_and_recovers(qtbot, default_
         assert win.timer.interval() < busy and win.timer.interval() <= 2 * base
         if win.timer.interval() == base:
             assert win.status_labels["display"].text() == ""
-    finally:
-        source.close()
